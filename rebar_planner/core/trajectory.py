@@ -1,0 +1,64 @@
+"""Whole-body reference trajectories: what the TO produces and the controller tracks.
+
+Arrays are indexed by knot k. The base pose is ``[x, y, z, qx, qy, qz, qw]`` (m), the
+centroidal momentum ``h = [k, l]`` (linear N s, angular N m s, about the CoM), contact
+forces (N) and foot positions (m) are per leg in the order FL, FR, RL, RR.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass
+class WholeBodyTrajectory:
+    """A sampled whole-body motion; ``segment_starts`` indexes each transition's first knot."""
+
+    time_s: np.ndarray  # (K,)
+    base_pose: np.ndarray  # (K, 7)
+    joint_positions: np.ndarray  # (K, nj) rad
+    momentum: np.ndarray  # (K, 6)
+    joint_velocities: np.ndarray  # (K, nj) rad/s (input v_j; last knot repeats)
+    contact_forces: np.ndarray  # (K, 4, 3) N
+    foot_positions: np.ndarray  # (K, 4, 3) m
+    contact: np.ndarray  # (K, 4) bool, stance flags
+    joint_names: list[str] = field(default_factory=list)
+    segment_starts: list[int] = field(default_factory=lambda: [0])
+
+    def __post_init__(self) -> None:
+        k = len(self.time_s)
+        for name in ("base_pose", "joint_positions", "momentum", "joint_velocities",
+                     "contact_forces", "foot_positions", "contact"):
+            if len(getattr(self, name)) != k:
+                raise ValueError(f"trajectory field {name} has {len(getattr(self, name))} knots, expected {k}")
+
+    @property
+    def knots(self) -> int:
+        return len(self.time_s)
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.time_s[-1] - self.time_s[0]) if self.knots else 0.0
+
+    @staticmethod
+    def concatenate(parts: list[WholeBodyTrajectory]) -> WholeBodyTrajectory:
+        """Join consecutive transition segments; each part's first knot repeats the last one's end."""
+        if not parts:
+            raise ValueError("no trajectory segments to concatenate")
+        offset, times, starts = 0.0, [], []
+        chunks: dict[str, list[np.ndarray]] = {n: [] for n in (
+            "base_pose", "joint_positions", "momentum", "joint_velocities", "contact_forces",
+            "foot_positions", "contact")}
+        count = 0
+        for i, part in enumerate(parts):
+            skip = 0 if i == 0 else 1
+            starts.append(max(count - 1, 0) if i else 0)
+            times.append(part.time_s[skip:] - part.time_s[0] + offset)
+            for name, acc in chunks.items():
+                acc.append(getattr(part, name)[skip:])
+            count += part.knots - skip
+            offset = times[-1][-1]
+        return WholeBodyTrajectory(np.concatenate(times), *(np.concatenate(chunks[n]) for n in chunks),
+                                   joint_names=list(parts[0].joint_names), segment_starts=starts)

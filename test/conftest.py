@@ -1,0 +1,39 @@
+"""Shared fixtures: localhost-only DDS, an isolated ROS domain per test, the launch-free harness."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+os.environ.pop("ROS_STATIC_PEERS", None)
+
+REPO = Path(__file__).resolve().parents[1]
+GRIDS = REPO / "config" / "grids"
+
+
+@pytest.fixture
+def harness(tmp_path):
+    """A Harness in its own ROS_DOMAIN_ID; every node it started is stopped after the test."""
+    from rebar_planner.harness import Harness
+
+    with Harness(log_dir=tmp_path / "logs") as h:
+        yield h
+
+
+@pytest.fixture
+def ros_domain():
+    """An exclusive ROS_DOMAIN_ID for in-process nodes (rclpy.init(context=ctx, domain_id=...))."""
+    from rebar_planner.harness import DomainLease
+
+    lease = DomainLease()
+    yield lease.domain_id
+    lease.release()
+
+
+@pytest.fixture
+def grid_file():
+    """Path of a shipped scenario: grid_file('case1')."""
+    return lambda name: GRIDS / f"{name}.yaml"
