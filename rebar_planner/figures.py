@@ -7,11 +7,11 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.patches import Polygon  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.patches import Polygon
 
-from rebar_planner.core.grid import RebarGrid  # noqa: E402
+from rebar_planner.core.grid import RebarGrid
 
 LEG_COLORS = {"FL": "tab:red", "FR": "tab:blue", "RL": "tab:orange", "RR": "tab:green"}
 

@@ -164,6 +164,11 @@ class Harness:
             command += ["-p", parameter_argument(key, value)]
         for source, target in (remappings or {}).items():
             command += ["-r", f"{source}:={target}"]
+        return self.start_command(command, name, ready_service, ready_topic, timeout_s)
+
+    def start_command(self, command: list[str], name: str, ready_service: str | None = None,
+                      ready_topic: str | None = None, timeout_s: float = 30.0) -> NodeProcess:
+        """Start any command (a node script, a test peer) in the harness's domain and wait for it."""
         log_path = self.log_dir / f"{name}.log"
         log_file = open(log_path, "ab")  # noqa: SIM115 - closed in NodeProcess.stop
         process = subprocess.Popen(command, stdout=log_file, stderr=subprocess.STDOUT, env=self.env,

@@ -271,7 +271,8 @@ def _vector(value: Any, where: str, n: int = 3) -> np.ndarray:
 
 def _pose(value: Any, where: str) -> Pose2D:
     m = _check_keys(value, where, _POSE_KEYS, {"x", "y"})
-    return Pose2D(_number(m["x"], f"{where}.x"), _number(m["y"], f"{where}.y"), _number(m.get("yaw", 0.0), f"{where}.yaw"))
+    yaw = _number(m.get("yaw", 0.0), f"{where}.yaw")
+    return Pose2D(_number(m["x"], f"{where}.x"), _number(m["y"], f"{where}.y"), yaw)
 
 
 def _lattice_bars(lattice: Any, diameter: float) -> list[Bar]:

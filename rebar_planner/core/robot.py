@@ -152,4 +152,5 @@ class RobotModel:
 
     def foot_target_above_bar(self, bar_point: np.ndarray, bar_diameter_m: float) -> np.ndarray:
         """Foot-frame position of a foot resting on a bar at axis point ``bar_point``, m."""
-        return np.asarray(bar_point, dtype=float) + np.array([0.0, 0.0, 0.5 * bar_diameter_m + self.config.foot_radius_m])
+        lift_m = 0.5 * bar_diameter_m + self.config.foot_radius_m
+        return np.asarray(bar_point, dtype=float) + np.array([0.0, 0.0, lift_m])

@@ -47,7 +47,8 @@ def grid_markers(grid: RebarGrid, stamp, tall_obstacle_height_m: float) -> Marke
                    color=TALL_OBSTACLE_COLOR if tall else LOW_OBSTACLE_COLOR)
         m.header.frame_id, m.header.stamp = grid.frame_id, stamp
         m.pose.position = point_msg(obstacle.center)
-        m.pose.orientation = Quaternion(z=float(np.sin(0.5 * obstacle.yaw_rad)), w=float(np.cos(0.5 * obstacle.yaw_rad)))
+        half_yaw = 0.5 * obstacle.yaw_rad
+        m.pose.orientation = Quaternion(z=float(np.sin(half_yaw)), w=float(np.cos(half_yaw)))
         m.scale.x, m.scale.y, m.scale.z = (float(s) for s in obstacle.size)
         markers.append(m)
     return MarkerArray(markers=markers)
