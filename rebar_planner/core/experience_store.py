@@ -1,0 +1,323 @@
+"""Persistent experience: an SQLite store of transition attempts and trial records (paper section V-B).
+
+Experience belongs to one robot on one grid, so every row is keyed by the robot name and
+the grid fingerprint (``RebarGrid.fingerprint()``). The store keeps the raw attempts (the
+two modes and the cost J, NULL for +inf) and rebuilds the in-memory ``Experience`` by
+replaying them in order, so a change of penalty parameters applies to old experience too.
+Trial records of the accumulation loop are append-only and unique per robot, grid, run
+name and trial index, which makes accumulation resumable. The database runs in WAL mode
+with one transaction per update (or per trial with its updates): a crash loses nothing
+that was committed.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sqlite3
+import threading
+import time
+import uuid
+from collections.abc import Iterable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rebar_planner.core.experience import Experience, ExperienceParameters, mode_from_dict, mode_to_dict
+from rebar_planner.core.grid import RebarGrid
+from rebar_planner.core.modes import Mode
+
+SCHEMA_VERSION = 1
+EXPORT_FORMAT = "rebar_planner.experience"
+
+_SCHEMA = """
+CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS scopes (
+    robot TEXT NOT NULL, grid TEXT NOT NULL, grid_name TEXT NOT NULL DEFAULT '',
+    created_unix_s REAL NOT NULL, PRIMARY KEY (robot, grid));
+CREATE TABLE IF NOT EXISTS updates (
+    id INTEGER PRIMARY KEY AUTOINCREMENT,
+    uid TEXT NOT NULL UNIQUE,
+    robot TEXT NOT NULL, grid TEXT NOT NULL,
+    source TEXT NOT NULL, destination TEXT NOT NULL,
+    cost REAL,                 -- J; NULL means +inf (failed contact projection)
+    run TEXT, trial_index INTEGER,
+    created_unix_s REAL NOT NULL,
+    FOREIGN KEY (robot, grid) REFERENCES scopes (robot, grid));
+CREATE INDEX IF NOT EXISTS updates_by_scope ON updates (robot, grid, id);
+CREATE TABLE IF NOT EXISTS trials (
+    id INTEGER PRIMARY KEY AUTOINCREMENT,
+    robot TEXT NOT NULL, grid TEXT NOT NULL, run TEXT NOT NULL, trial_index INTEGER NOT NULL,
+    record TEXT NOT NULL, created_unix_s REAL NOT NULL,
+    UNIQUE (robot, grid, run, trial_index),
+    FOREIGN KEY (robot, grid) REFERENCES scopes (robot, grid));
+CREATE TRIGGER IF NOT EXISTS trials_no_update BEFORE UPDATE ON trials
+    BEGIN SELECT RAISE(ABORT, 'trial records are append-only'); END;
+CREATE TRIGGER IF NOT EXISTS trials_no_delete BEFORE DELETE ON trials
+    BEGIN SELECT RAISE(ABORT, 'trial records are append-only'); END;
+"""
+
+
+class ExperienceStoreError(RuntimeError):
+    """The experience database cannot be used (wrong schema version, malformed import)."""
+
+
+class TrialExistsError(ExperienceStoreError):
+    """A trial with this robot, grid, run and index is already committed."""
+
+
+@dataclass(frozen=True)
+class ExperienceKey:
+    """Whose experience: a robot name and a grid fingerprint."""
+
+    robot: str
+    grid: str
+    grid_name: str = ""
+
+    @classmethod
+    def of(cls, robot: str, grid: RebarGrid) -> ExperienceKey:
+        return cls(robot, grid.fingerprint(), grid.name)
+
+
+@dataclass(frozen=True)
+class StoredUpdate:
+    """One committed transition attempt."""
+
+    id: int
+    source: Mode
+    destination: Mode
+    cost: float  # J, +inf for a failed projection
+    run: str | None
+    trial_index: int | None
+
+
+def _cost_to_sql(cost: float) -> float | None:
+    cost = float(cost)
+    if math.isnan(cost) or cost < 0.0:
+        raise ValueError(f"a transition cost must be >= 0 or +inf, got {cost!r}")
+    return None if math.isinf(cost) else cost
+
+
+def _cost_from_sql(value: float | None) -> float:
+    return math.inf if value is None else float(value)
+
+
+class ExperienceStore:
+    """An SQLite experience database (WAL mode); use as a context manager or call ``close()``."""
+
+    def __init__(self, path: str | Path, synchronous: str = "FULL", busy_timeout_s: float = 10.0) -> None:
+        if synchronous.upper() not in ("NORMAL", "FULL", "EXTRA"):
+            raise ValueError(f"synchronous must be NORMAL, FULL or EXTRA, got {synchronous!r}")
+        self.path = Path(path)
+        # One connection, shared by the caller's threads (a ROS executor's, say) under a lock.
+        self._db = sqlite3.connect(self.path, timeout=busy_timeout_s, isolation_level=None, check_same_thread=False)
+        self._lock = threading.RLock()
+        try:
+            self._db.execute("PRAGMA journal_mode=WAL")
+            self._db.execute(f"PRAGMA synchronous={synchronous.upper()}")
+            self._db.execute("PRAGMA foreign_keys=ON")
+            self._migrate()
+        except BaseException:
+            self._db.close()
+            raise
+
+    def __enter__(self) -> ExperienceStore:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        self._db.close()
+
+    @contextmanager
+    def _transaction(self, mode: str = "IMMEDIATE") -> Iterator[sqlite3.Connection]:
+        """One transaction: IMMEDIATE takes the write lock at once; DEFERRED gives a read snapshot."""
+        with self._lock:
+            self._db.execute(f"BEGIN {mode}")
+            try:
+                yield self._db
+            except BaseException:
+                self._db.execute("ROLLBACK")
+                raise
+            self._db.execute("COMMIT")
+
+    def _query(self, sql: str, parameters: tuple = ()) -> list[tuple]:
+        with self._lock:
+            return self._db.execute(sql, parameters).fetchall()
+
+    def _migrate(self) -> None:
+        self._db.executescript("BEGIN IMMEDIATE;" + _SCHEMA + "COMMIT;")  # executescript commits by itself
+        with self._transaction() as db:
+            row = db.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone()
+            if row is None:
+                db.execute("INSERT INTO meta VALUES ('schema_version', ?)", (str(SCHEMA_VERSION),))
+            elif int(row[0]) > SCHEMA_VERSION:
+                raise ExperienceStoreError(f"{self.path}: schema version {row[0]} is newer than this program's "
+                                           f"{SCHEMA_VERSION}")
+            # Older versions would be migrated here, one step per version.
+
+    @property
+    def schema_version(self) -> int:
+        return int(self._query("SELECT value FROM meta WHERE key = 'schema_version'")[0][0])
+
+    def integrity_check(self) -> str:
+        """SQLite's ``PRAGMA integrity_check``: 'ok' for a sound file."""
+        return str(self._query("PRAGMA integrity_check")[0][0])
+
+    # ------------------------------------------------------------------------- writing
+
+    def _ensure_scope(self, db: sqlite3.Connection, key: ExperienceKey) -> None:
+        db.execute("INSERT OR IGNORE INTO scopes VALUES (?, ?, ?, ?)",
+                   (key.robot, key.grid, key.grid_name, time.time()))
+
+    def _insert_update(self, db: sqlite3.Connection, key: ExperienceKey, source: Mode, destination: Mode,
+                       cost: float, run: str | None, trial_index: int | None, uid: str | None = None) -> int:
+        cursor = db.execute(
+            "INSERT INTO updates (uid, robot, grid, source, destination, cost, run, trial_index, created_unix_s) "
+            "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+            (uid or uuid.uuid4().hex, key.robot, key.grid, json.dumps(mode_to_dict(source)),
+             json.dumps(mode_to_dict(destination)), _cost_to_sql(cost), run, trial_index, time.time()))
+        return int(cursor.lastrowid)
+
+    def record_update(self, key: ExperienceKey, source: Mode, destination: Mode, cost: float) -> int:
+        """Commit one attempt (its own transaction); returns its id once it is durable."""
+        with self._transaction() as db:
+            self._ensure_scope(db, key)
+            return self._insert_update(db, key, source, destination, cost, None, None)
+
+    def record_trial(self, key: ExperienceKey, run: str, record: dict[str, Any],
+                     attempts: Iterable[tuple[Mode, Mode, float]]) -> list[int]:
+        """Commit a trial record together with its attempts, in one transaction.
+
+        ``record["index"]`` is the trial index; a second commit of the same index raises
+        ``TrialExistsError`` and writes nothing. Returns the attempts' update ids.
+        """
+        index = int(record["index"])
+        try:
+            with self._transaction() as db:
+                self._ensure_scope(db, key)
+                db.execute("INSERT INTO trials (robot, grid, run, trial_index, record, created_unix_s) "
+                           "VALUES (?, ?, ?, ?, ?, ?)",
+                           (key.robot, key.grid, run, index, json.dumps(record, allow_nan=False), time.time()))
+                return [self._insert_update(db, key, s, d, c, run, index) for s, d, c in attempts]
+        except sqlite3.IntegrityError as exc:
+            if "UNIQUE" in str(exc):
+                raise TrialExistsError(f"trial {index} of run {run!r} is already committed for robot "
+                                       f"{key.robot!r} on grid {key.grid[:12]}") from None
+            raise
+
+    # ------------------------------------------------------------------------- reading
+
+    def updates(self, key: ExperienceKey) -> list[StoredUpdate]:
+        """Every committed attempt of this robot on this grid, in commit order."""
+        rows = self._query("SELECT id, source, destination, cost, run, trial_index FROM updates "
+                                "WHERE robot = ? AND grid = ? ORDER BY id", (key.robot, key.grid))
+        return [StoredUpdate(i, mode_from_dict(json.loads(s)), mode_from_dict(json.loads(d)), _cost_from_sql(c), r, t)
+                for i, s, d, c, r, t in rows]
+
+    def update_ids(self, key: ExperienceKey | None = None) -> list[int]:
+        if key is None:
+            return [r[0] for r in self._query("SELECT id FROM updates ORDER BY id")]
+        return [r[0] for r in self._query("SELECT id FROM updates WHERE robot = ? AND grid = ? ORDER BY id",
+                                               (key.robot, key.grid))]
+
+    def load_experience(self, key: ExperienceKey, experience: Experience) -> Experience:
+        """Replay every stored attempt of ``key`` into ``experience`` (built with its prior) and return it."""
+        for u in self.updates(key):
+            experience.update(u.source, u.destination, u.cost)
+        return experience
+
+    def load(self, grid: RebarGrid, robot: str, params: ExperienceParameters | None = None,
+             nominal_foot_offsets_m: np.ndarray | None = None) -> Experience:
+        """The experience of ``robot`` on ``grid``: the prior ``params`` names, plus every stored attempt."""
+        return self.load_experience(ExperienceKey.of(robot, grid),
+                                    Experience.for_grid(grid, params or ExperienceParameters(), nominal_foot_offsets_m))
+
+    def trials(self, key: ExperienceKey, run: str) -> list[dict[str, Any]]:
+        """The committed trial records of one run, by trial index."""
+        rows = self._query("SELECT record FROM trials WHERE robot = ? AND grid = ? AND run = ? "
+                                "ORDER BY trial_index", (key.robot, key.grid, run))
+        return [json.loads(r[0]) for r in rows]
+
+    def next_trial_index(self, key: ExperienceKey, run: str) -> int:
+        """The index a resumed run continues at: one past the last committed trial (0 for a new run)."""
+        row = self._query("SELECT MAX(trial_index) FROM trials WHERE robot = ? AND grid = ? AND run = ?",
+                               (key.robot, key.grid, run))[0]
+        return 0 if row[0] is None else int(row[0]) + 1
+
+    def info(self) -> dict[str, Any]:
+        """A summary: schema version and, per robot and grid, attempts, failures, runs and trials."""
+        scopes = []
+        for robot, grid, name in self._query("SELECT robot, grid, grid_name FROM scopes ORDER BY robot, grid"):
+            attempts, failed = self._query(
+                "SELECT COUNT(*), COALESCE(SUM(cost IS NULL), 0) FROM updates WHERE robot = ? AND grid = ?",
+                (robot, grid))[0]
+            runs = {run: count for run, count in self._query(
+                "SELECT run, COUNT(*) FROM trials WHERE robot = ? AND grid = ? GROUP BY run ORDER BY run",
+                (robot, grid))}
+            scopes.append({"robot": robot, "grid": grid, "grid_name": name, "attempts": attempts,
+                           "infinite_cost_attempts": failed, "trials_by_run": runs})
+        return {"path": str(self.path), "schema_version": self.schema_version, "experiences": scopes}
+
+    # ------------------------------------------------------------------------- JSON
+
+    def export_json(self) -> dict[str, Any]:
+        """Everything in the store as one JSON-able mapping (costs: null means +inf)."""
+        with self._transaction("DEFERRED"):  # one consistent snapshot while other processes write
+            return self._export()
+
+    def _export(self) -> dict[str, Any]:
+        out = []
+        for robot, grid, name in self._query("SELECT robot, grid, grid_name FROM scopes ORDER BY robot, grid"):
+            updates = [{"uid": uid, "source": json.loads(s), "destination": json.loads(d), "cost": c, "run": r,
+                        "trial_index": t}
+                       for uid, s, d, c, r, t in self._query(
+                           "SELECT uid, source, destination, cost, run, trial_index FROM updates "
+                           "WHERE robot = ? AND grid = ? ORDER BY id", (robot, grid))]
+            trials = [{"run": run, "index": idx, "record": json.loads(rec)}
+                      for run, idx, rec in self._query(
+                          "SELECT run, trial_index, record FROM trials WHERE robot = ? AND grid = ? "
+                          "ORDER BY run, trial_index", (robot, grid))]
+            out.append({"robot": robot, "grid": grid, "grid_name": name, "updates": updates, "trials": trials})
+        return {"format": EXPORT_FORMAT, "schema_version": SCHEMA_VERSION, "experiences": out}
+
+    def import_json(self, data: dict[str, Any]) -> dict[str, int]:
+        """Merge an export into this store in one transaction; rows already present (same
+        update uid, same trial key) are skipped. Returns the counts added."""
+        if not isinstance(data, dict) or data.get("format") != EXPORT_FORMAT:
+            raise ExperienceStoreError(f"not an experience export: format is {_get(data, 'format')!r}, "
+                                       f"expected {EXPORT_FORMAT!r}")
+        if int(data.get("schema_version", -1)) > SCHEMA_VERSION:
+            raise ExperienceStoreError(f"export schema version {data['schema_version']} is newer than {SCHEMA_VERSION}")
+        added = {"updates": 0, "trials": 0}
+        try:
+            with self._transaction() as db:
+                for scope in data["experiences"]:
+                    key = ExperienceKey(str(scope["robot"]), str(scope["grid"]), str(scope.get("grid_name", "")))
+                    self._ensure_scope(db, key)
+                    for t in scope.get("trials", []):
+                        cursor = db.execute(
+                            "INSERT OR IGNORE INTO trials (robot, grid, run, trial_index, record, created_unix_s) "
+                            "VALUES (?, ?, ?, ?, ?, ?)",
+                            (key.robot, key.grid, str(t["run"]), int(t["index"]), json.dumps(t["record"]), time.time()))
+                        added["trials"] += cursor.rowcount
+                    known = {r[0] for r in db.execute("SELECT uid FROM updates WHERE robot = ? AND grid = ?",
+                                                      (key.robot, key.grid))}
+                    for u in scope.get("updates", []):
+                        if u["uid"] in known:
+                            continue
+                        cost = math.inf if u["cost"] is None else float(u["cost"])
+                        self._insert_update(db, key, mode_from_dict(u["source"]), mode_from_dict(u["destination"]),
+                                            cost, u.get("run"), u.get("trial_index"), uid=str(u["uid"]))
+                        added["updates"] += 1
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ExperienceStoreError(f"malformed experience export: {type(exc).__name__}: {exc}") from None
+        return added
+
+
+def _get(data: Any, key: str) -> Any:
+    return data.get(key) if isinstance(data, dict) else type(data).__name__

@@ -1,0 +1,185 @@
+"""player node: replays a rosbag2 directory (MCAP) with its recorded timing, like ``ros2 bag play``.
+
+Each topic is published with the QoS its publishers offered when recorded (latched topics are
+latched again), as the raw CDR bytes from the bag. Parameters: ``rate`` factor, ``loop``,
+``start_offset_s`` (skip the bag's first seconds), ``topics`` filter, ``remap`` ("/from:=/to"),
+``clock_publish_frequency_hz`` (publish /clock with bag time; 0 = off), ``delay_s`` and
+``wait_for_subscribers_s`` before the first message. Playback runs on its own thread so that
+timing does not wait for the executor; the node exits when done unless ``exit_when_done`` is false.
+"""
+
+from __future__ import annotations
+
+import itertools
+import sys
+import threading
+import time
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.task import Future
+from rosgraph_msgs.msg import Clock
+
+from rebar_planner.bag import BagError, BagReader
+from rebar_planner.bag.playback import PlaybackTiming, parse_remaps
+from rebar_planner.bag.qos import offer_for_playback
+from rebar_planner.bag.ros_interop import message_class, to_rclpy
+
+_SLEEP_SLICE_S = 0.05  # longest single sleep, so that shutdown is noticed quickly
+
+
+class PlayerNode(Node):
+    """Publishes a bag's messages on their topics at their recorded times (scaled by ``rate``)."""
+
+    def __init__(self) -> None:
+        super().__init__("player")
+        self.declare_parameter("bag_path", "")
+        self.declare_parameter("rate", 1.0)
+        self.declare_parameter("loop", False)
+        self.declare_parameter("start_offset_s", 0.0)
+        self.declare_parameter("topics", Parameter.Type.STRING_ARRAY)  # empty: every topic of the bag
+        self.declare_parameter("remap", Parameter.Type.STRING_ARRAY)  # ["/from:=/to", ...]
+        self.declare_parameter("clock_publish_frequency_hz", 0.0)
+        self.declare_parameter("delay_s", 0.0)
+        self.declare_parameter("wait_for_subscribers_s", 0.0)
+        self.declare_parameter("publisher_depth", 10)
+        self.declare_parameter("exit_when_done", True)
+        p = {name: param.value for name, param in self.get_parameters_by_prefix("").items()}
+
+        if not p["bag_path"]:
+            raise BagError("parameter bag_path is empty: which bag should be played?")
+        self._reader = BagReader(p["bag_path"])
+        if self._reader.metadata_was_stale:
+            self.get_logger().warning(f"{p['bag_path']}: metadata.yaml is stale, using metadata rebuilt from the files")
+        self._rate = float(p["rate"])
+        self._loop = bool(p["loop"])
+        self._offset_ns = round(float(p["start_offset_s"]) * 1e9)
+        PlaybackTiming(0, 0, self._rate, self._offset_ns)  # validates rate and offset
+        self._delay_s = float(p["delay_s"])
+        self._wait_s = float(p["wait_for_subscribers_s"])
+        self.exit_when_done = bool(p["exit_when_done"])
+        remaps = parse_remaps([r for r in p["remap"] or [] if r])
+        clock_hz = float(p["clock_publish_frequency_hz"])
+
+        wanted = [t for t in p["topics"] or [] if t] or list(self._reader.topics)
+        unknown = sorted(set(wanted) - set(self._reader.topics))
+        if unknown:
+            raise BagError(f"topics {unknown} are not in {p['bag_path']} (it has {sorted(self._reader.topics)})")
+        if clock_hz > 0 and "/clock" in wanted:
+            self.get_logger().info("publishing /clock from playback time; the recorded /clock is not replayed")
+            wanted = [t for t in wanted if t != "/clock"]
+        self._bag_publishers: dict[str, object] = {}
+        for topic in wanted:
+            meta = self._reader.topics[topic]
+            try:
+                msg_type = message_class(meta.type)
+            except BagError as exc:
+                self.get_logger().warning(f"not replaying {topic}: {exc}")
+                continue
+            qos = to_rclpy(offer_for_playback(meta.offered_qos_profiles, int(p["publisher_depth"])))
+            self._bag_publishers[topic] = self.create_publisher(msg_type, remaps.get(topic, topic), qos)
+        self._topics = list(self._bag_publishers)
+
+        self._timing: PlaybackTiming | None = None
+        self._timing_lock = threading.Lock()
+        self._clock_pub = self.create_publisher(Clock, "/clock", 10) if clock_hz > 0 else None
+        if self._clock_pub is not None:
+            self.create_timer(1.0 / clock_hz, self._publish_clock)
+        self.finished = Future()
+        self.published = 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._play, name="playback", daemon=True)
+        self._thread.start()
+
+    # --- playback thread ------------------------------------------------------------------------
+    def _sleep_until(self, wall_ns: int) -> bool:
+        """Sleep until a ``time.monotonic_ns`` instant; False if playback is being stopped."""
+        while not self._stop.is_set():
+            remaining_s = (wall_ns - time.monotonic_ns()) / 1e9
+            if remaining_s <= 0:
+                return True
+            time.sleep(min(remaining_s, _SLEEP_SLICE_S))
+        return False
+
+    def _wait_for_subscribers(self) -> None:
+        deadline = time.monotonic() + self._wait_s
+        while time.monotonic() < deadline and not self._stop.is_set():
+            if all(pub.get_subscription_count() > 0 for pub in self._bag_publishers.values()):
+                return
+            time.sleep(0.01)
+        self.get_logger().warning(f"not every topic has a subscriber after {self._wait_s} s; playing anyway")
+
+    def _play(self) -> None:
+        try:
+            if self._wait_s > 0:
+                self._wait_for_subscribers()
+            if not self._sleep_until(time.monotonic_ns() + round(self._delay_s * 1e9)):
+                return
+            bag_start = self._reader.metadata.starting_time_ns
+            lateness_ns: list[int] = []
+            while not self._stop.is_set():
+                # Open the bag and decode the first chunk before the clock starts, so that the
+                # first message is not late by the file's opening time.
+                messages = self._reader.messages(self._topics, start_ns=bag_start + self._offset_ns)
+                first = next(messages, None)
+                if first is None:
+                    break  # nothing (left) to play: no looping over an empty selection
+                timing = PlaybackTiming(bag_start, time.monotonic_ns(), self._rate, self._offset_ns)
+                with self._timing_lock:
+                    self._timing = timing
+                for message in itertools.chain([first], messages):
+                    if not self._sleep_until(timing.due_wall_ns(message.log_time_ns)):
+                        return
+                    self._bag_publishers[message.topic].publish(message.data)
+                    lateness_ns.append(time.monotonic_ns() - timing.due_wall_ns(message.log_time_ns))
+                    self.published += 1
+                if not self._loop:
+                    break
+            late_ms = sorted(x / 1e6 for x in lateness_ns) or [0.0]
+            self.get_logger().info(f"playback finished: {self.published} messages, published late by "
+                                   f"median {late_ms[len(late_ms) // 2]:.3f} ms, max {late_ms[-1]:.3f} ms")
+        except Exception as exc:  # report on the node's log instead of dying silently in a thread
+            self.get_logger().error(f"playback failed: {exc}")
+        finally:
+            self.finished.set_result(self.published)
+
+    def _publish_clock(self) -> None:
+        with self._timing_lock:
+            timing = self._timing
+        if timing is None or self.finished.done():
+            return
+        bag_ns = timing.bag_time_at(time.monotonic_ns())
+        msg = Clock()
+        msg.clock.sec, msg.clock.nanosec = divmod(bag_ns, 1_000_000_000)
+        self._clock_pub.publish(msg)
+
+    def destroy_node(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> None:
+    rclpy.init(args=args)
+    try:
+        node = PlayerNode()
+    except BagError as exc:
+        rclpy.logging.get_logger("player").error(f"cannot play: {exc}")
+        rclpy.try_shutdown()
+        sys.exit(1)
+    try:
+        if node.exit_when_done:
+            rclpy.spin_until_future_complete(node, node.finished)
+        else:
+            rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,118 @@
+"""The planning stack started through the harness: what `rebar accumulate`, `plan` and `demo` run.
+
+grid_map, torso_planner, one or more to_server processes and the contact_planner, each a
+separate node process in the harness's isolated domain; the caller talks to them over DDS.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+from rebar_planner.harness import Harness, HarnessError
+
+ACCUMULATE_ACTION = "/accumulate_experience"
+PLAN_SERVICE = "/plan"
+
+
+class PipelineError(RuntimeError):
+    """A part of the planning stack failed; the message names the part and the reason."""
+
+
+@dataclass
+class StackOptions:
+    """What to start: the grid, how many TO servers, where experience is kept."""
+
+    grid_file: Path
+    experience_db: Path
+    servers: int = 1
+    use_torso_path: bool = True
+    start_timeout_s: float = 120.0
+    solver: str = ""
+
+
+def to_server_service(index: int) -> str:
+    return f"/to_server_{index}/solve_transition"
+
+
+def start_planning_stack(harness: Harness, options: StackOptions) -> None:
+    """Start every planning node and wait until each serves; raise PipelineError naming the one that did not."""
+    grid = str(options.grid_file)
+    steps: list[tuple[str, Callable[[], object]]] = [
+        ("grid_map", lambda: harness.start("grid_map", parameters={"grid_file": grid},
+                                           ready_service="/grid_map/load_grid", timeout_s=options.start_timeout_s)),
+        ("torso_planner", lambda: harness.start("torso_planner", ready_topic="/torso_path",
+                                                timeout_s=options.start_timeout_s)),
+    ]
+    for i in range(options.servers):
+        params = {"solver": options.solver} if options.solver else {}
+        steps.append((f"to_server_{i}", lambda i=i, params=params: harness.start(
+            "to_server", name=f"to_server_{i}", parameters=params,
+            remappings={"solve_transition": to_server_service(i)},
+            ready_service=to_server_service(i), timeout_s=options.start_timeout_s)))
+    steps.append(("contact_planner", lambda: harness.start(
+        "contact_planner", parameters={"experience_db": str(options.experience_db),
+                                       "use_torso_path": options.use_torso_path},
+        ready_service=PLAN_SERVICE, timeout_s=options.start_timeout_s)))
+    for name, start in steps:
+        try:
+            start()
+        except HarnessError as exc:
+            raise PipelineError(f"{name} did not start: {str(exc).splitlines()[0]} (log in {harness.log_dir})") from None
+
+
+def accumulate(harness: Harness, trials: int, seed: int, use_torso_path: bool,
+               on_report: Callable[[dict], None], timeout_s: float = 3600.0) -> dict:
+    """Run the AccumulateExperience action; ``on_report`` gets each trial's record as it arrives."""
+    from rclpy.action import ActionClient
+    from rebar_msgs_py.action import AccumulateExperience
+
+    client = ActionClient(harness.node, AccumulateExperience, ACCUMULATE_ACTION)
+    try:
+        harness.spin_until(client.server_is_ready, 60.0, "the accumulate_experience action")
+        goal = AccumulateExperience.Goal(trials=trials, seed=seed, use_torso_path=use_torso_path)
+        sent = client.send_goal_async(goal, feedback_callback=lambda f: on_report(trial_record(f.feedback.report)))
+        harness.spin_until(sent.done, 60.0, "the accumulation goal to be accepted")
+        handle = sent.result()
+        if not handle.accepted:
+            raise PipelineError("contact_planner rejected the accumulation goal")
+        result = handle.get_result_async()
+        harness.spin_until(result.done, timeout_s, "experience accumulation")
+        r = result.result().result
+        return {"success": r.success, "message": r.message, "trials_completed": r.trials_completed,
+                "first_success_trial": None if r.first_success_trial < 0 else r.first_success_trial}
+    finally:
+        client.destroy()
+
+
+def trial_record(report) -> dict:
+    """A TrialReport message as the trials.jsonl record of DESIGN section 7."""
+    def time_or_none(value: float) -> float | None:
+        return None if value != value else value  # NaN: no transition attempted
+
+    return {
+        "index": report.index,
+        "reached_goal": report.reached_goal,
+        "search_time_s": report.search_time,
+        "to_time_s": {"min": time_or_none(report.to_time_min), "mean": time_or_none(report.to_time_mean),
+                      "max": time_or_none(report.to_time_max)},
+        "subproblems": {"succeeded": report.succeeded, "failed": report.failed,
+                        "not_attempted": report.not_attempted},
+        "path_cost": None if report.path_cost != report.path_cost else report.path_cost,
+        "lead_length": report.lead_length,
+    }
+
+
+def plan(harness: Harness, use_torso_path: bool, timeout_s: float = 600.0):
+    """Call the PlanTraversal service between the grid's start and goal; returns the response."""
+    from rebar_msgs_py.srv import PlanTraversal
+
+    request = PlanTraversal.Request(use_grid_poses=True, use_torso_path=use_torso_path, timeout=timeout_s)
+    return harness.call(PlanTraversal, PLAN_SERVICE, request, timeout_s=timeout_s + 30.0)
+
+
+def write_jsonl(path: Path, records: list[dict]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text("".join(json.dumps(r) + "\n" for r in records))
