@@ -9,6 +9,12 @@ PACKAGE = "rebar_planner"
 # One console entry point per node executable, plus the `rebar` command.
 ENTRY_POINTS = [
     "grid_map = rebar_planner.nodes.grid_map:main",
+    "recorder = rebar_planner.nodes.recorder:main",
+    "player = rebar_planner.nodes.player:main",
+    "torso_planner = rebar_planner.nodes.torso_planner:main",
+    "contact_planner = rebar_planner.nodes.contact_planner:main",
+    "sim = rebar_planner.nodes.sim:main",
+    "controller = rebar_planner.nodes.controller:main",
     "rebar = rebar_planner.cli:main",
 ]
 

@@ -60,7 +60,8 @@ def start_planning_stack(harness: Harness, options: StackOptions) -> None:
         try:
             start()
         except HarnessError as exc:
-            raise PipelineError(f"{name} did not start: {str(exc).splitlines()[0]} (log in {harness.log_dir})") from None
+            reason = str(exc).splitlines()[0]
+            raise PipelineError(f"{name} did not start: {reason} (log in {harness.log_dir})") from None
 
 
 def accumulate(harness: Harness, trials: int, seed: int, use_torso_path: bool,

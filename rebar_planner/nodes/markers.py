@@ -52,3 +52,27 @@ def grid_markers(grid: RebarGrid, stamp, tall_obstacle_height_m: float) -> Marke
         m.scale.x, m.scale.y, m.scale.z = (float(s) for s in obstacle.size)
         markers.append(m)
     return MarkerArray(markers=markers)
+
+
+def foothold_markers(plan, frame_id: str) -> MarkerArray:
+    """One sphere per foothold of a ContactPlan (start footholds and each mode's stance), coloured by leg."""
+    colors = {"FL": (0.9, 0.2, 0.2), "FR": (0.2, 0.4, 0.9), "RL": (0.95, 0.6, 0.1), "RR": (0.2, 0.7, 0.3)}
+    clear = Marker(action=Marker.DELETEALL)
+    clear.header.frame_id = frame_id
+    markers = [clear]
+    footholds = list(plan.start_footholds) + [f for mode in plan.modes for f in mode.stance]
+    seen: set[tuple[str, int, float]] = set()
+    for foothold in footholds:
+        key = (foothold.leg, foothold.bar_id, round(foothold.coparameter, 6))
+        if key in seen:
+            continue
+        seen.add(key)
+        r, g, b = colors.get(foothold.leg, (0.5, 0.5, 0.5))
+        m = Marker(ns=f"footholds/{foothold.leg}", id=len(markers), type=Marker.SPHERE, action=Marker.ADD,
+                   color=ColorRGBA(r=r, g=g, b=b, a=1.0))
+        m.header.frame_id = frame_id
+        m.pose.position = foothold.position
+        m.pose.orientation.w = 1.0
+        m.scale.x = m.scale.y = m.scale.z = 0.03
+        markers.append(m)
+    return MarkerArray(markers=markers)

@@ -43,6 +43,10 @@ class TransitionClientPool:
         self.solver = solver
         self._seed = 0
 
+    def reseed(self, seed: int) -> None:
+        """Start the per-request seeds of the sampled target configurations at ``seed``'s block."""
+        self._seed = seed * 1_000_000
+
     def servers(self) -> list[str]:
         """Names of the SolveTransition services in the graph now."""
         return sorted(name for name, types in self._node.get_service_names_and_types() if SERVICE_TYPE in types)
@@ -85,8 +89,10 @@ class TransitionClientPool:
             future = self._client(name).call_async(per_server)
             future.add_done_callback(lambda f, n=name: self._finished(n, f, responses, done))
         with done:
-            done.wait_for(lambda: any(r is not None and r.success for _, r in responses) or len(responses) == len(names),
-                          timeout=self.request_timeout_s)
+            def settled() -> bool:
+                return any(r is not None and r.success for _, r in responses) or len(responses) == len(names)
+
+            done.wait_for(settled, timeout=self.request_timeout_s)
             answered = list(responses)
         elapsed = time.perf_counter() - started
         successes = [r for _, r in answered if r is not None and r.success]

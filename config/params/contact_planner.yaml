@@ -1,0 +1,15 @@
+# contact_planner node (rebar_planner/nodes/contact_planner.py).
+/**:
+  ros__parameters:
+    robot_file: ""                # "" -> config/robot/go1.yaml
+    search_params_file: ""        # "" -> config/params/search.yaml (reachability, mode graph, A*)
+    experience_params_file: ""    # "" -> config/params/experience.yaml (penalty, RBFs, priors, J_max)
+    experience_db: ""             # "" -> ~/.local/share/rebar_planner/experience.sqlite
+    reachability_cache_dir: ""    # "" -> ~/.cache/rebar_planner
+    use_torso_path: true
+    plan_timeout: 600.0           # s, PlanTraversal budget when the request gives 0
+    plan_attempts: 3              # trials one PlanTraversal may run
+    solver: ""                    # TO method asked of the servers: sqp, ipopt, fatrop; "" = theirs
+    server_discovery_timeout: 30.0  # s to wait for a SolveTransition server
+    transition_timeout: 300.0     # s, one SolveTransition call
+    input_timeout: 10.0           # s a request waits for a grid or torso path still on its way

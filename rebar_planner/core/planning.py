@@ -1,0 +1,114 @@
+"""The hierarchical planner of one grid: mode-graph search with experience, then TO per transition.
+
+Ties the discrete planner (paper section IV-B) to the trial loop (section VI): it holds the
+mode graph of a grid, searches it with the experience's edge weights, and keeps each
+transition request consistent with where the feet really are (the TO may move a landing
+foot along its bar, so later modes take the coparameters of the state they start from).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from rebar_planner.core.accumulate import EdgeWeight, TransitionOutcome, TransitionSolver
+from rebar_planner.core.grid import Pose2D, RebarGrid
+from rebar_planner.core.mode_graph import ModeGraph
+from rebar_planner.core.modes import Foothold, Lead, Mode
+from rebar_planner.core.projection import ProjectionParameters, project_to_contacts
+from rebar_planner.core.reachability import ReachabilityModel
+from rebar_planner.core.robot import RobotModel
+from rebar_planner.core.search import DiscretePlannerParameters, SearchResult, search_lead
+
+
+class StartStateError(ValueError):
+    """The robot cannot stand on the start footholds (contact projection failed)."""
+
+
+@dataclass
+class GridPlanner:
+    """Mode graph, search and TO-state bookkeeping for one grid and robot."""
+
+    grid: RebarGrid
+    robot: RobotModel
+    params: DiscretePlannerParameters
+    reachability: ReachabilityModel
+    start_pose: Pose2D | None = None
+    goal_pose: Pose2D | None = None
+
+    def __post_init__(self) -> None:
+        self.graph = ModeGraph.for_robot(self.grid, self.robot, self.reachability, self.params.mode_graph,
+                                         start_pose=self.start_pose, goal_pose=self.goal_pose)
+        self.last_search: SearchResult | None = None
+
+    def search(self, edge_weight: EdgeWeight, torso_path_xy: np.ndarray | None) -> SearchResult:
+        """One A* search for a lead (raises GoalUnreachable, a ValueError, when there is none)."""
+        self.last_search = search_lead(self.graph, self.params.search, edge_weight=edge_weight,
+                                       torso_path=torso_path_xy)
+        return self.last_search
+
+    def lead_search(self, torso_path_xy: np.ndarray | None):
+        """The ``search(grid, edge_weight, use_torso_path) -> Lead`` callable of the trial loop."""
+        def search(grid: RebarGrid, edge_weight: EdgeWeight, use_torso_path: bool) -> Lead:
+            if grid is not self.grid:
+                raise ValueError("the planner was built for another grid")
+            return self.search(edge_weight, torso_path_xy if use_torso_path else None).lead
+        return search
+
+    def nominal_coms(self) -> list[np.ndarray]:
+        """Nominal CoM of each mode of the last lead, m."""
+        if self.last_search is None:
+            return []
+        return [self.graph.com(node) for node in self.last_search.path]
+
+    def foot_targets(self, footholds: tuple[Foothold, ...]) -> dict[str, np.ndarray]:
+        """Foot-frame targets (sphere centres, m) of footholds on their bars."""
+        return {f.leg: self.robot.foot_target_above_bar(self.grid.point_on_bar(f.bar_id, f.coparameter),
+                                                        self.grid.bar(f.bar_id).diameter_m) for f in footholds}
+
+    def start_state(self, lead: Lead, projection: ProjectionParameters | None = None) -> np.ndarray:
+        """TO state [q, h] standing still on the lead's four start footholds (contact projection)."""
+        targets = self.foot_targets(lead.start_footholds)
+        feet = np.array([targets[leg] for leg in self.robot.legs])
+        base_xy = feet[:, :2].mean(axis=0)
+        front, rear = feet[:2, :2].mean(axis=0), feet[2:, :2].mean(axis=0)
+        yaw = float(np.arctan2(*(front - rear)[::-1]))
+        q0 = self.robot.nominal_configuration(base_xy[0], base_xy[1], yaw, ground_z=float(feet[:, 2].mean())
+                                              - self.robot.config.foot_radius_m)
+        result = project_to_contacts(self.robot, q0, targets, params=projection or ProjectionParameters())
+        if not result.success:
+            raise StartStateError(f"cannot stand on the start footholds: {result.message}")
+        return np.concatenate([result.configuration, np.zeros(6)])
+
+    def aligned(self, mode: Mode, state: np.ndarray | None) -> Mode:
+        """``mode`` with each stance coparameter taken from where that foot is in ``state``."""
+        if state is None:
+            return mode
+        feet = self.robot.foot_positions(np.asarray(state[:self.robot.nq], dtype=float))
+        legs = list(self.robot.legs)
+        chis = []
+        for (leg, bar_id), chi in zip(mode.family.stance, mode.coparameters, strict=True):
+            bar = self.grid.bar(bar_id)
+            lifted = feet[legs.index(leg)] - (self.robot.foot_target_above_bar(bar.start, bar.diameter_m) - bar.start)
+            measured = bar.closest_coparameter(lifted)
+            chis.append(measured if bar.distance_to(lifted) < 0.01 else chi)  # a foot in the air keeps its plan
+        return Mode(mode.family, tuple(chis))
+
+    def consistent_solver(self, solve: TransitionSolver) -> TransitionSolver:
+        """Wrap a solver so each request's stance coparameters match the state it starts from."""
+        def solve_aligned(source: Mode, destination: Mode, state: np.ndarray | None) -> TransitionOutcome:
+            aligned_source = self.aligned(source, state)
+            kept = {leg: chi for (leg, _), chi in zip(aligned_source.family.stance, aligned_source.coparameters,
+                                                      strict=True)}
+            aligned_destination = Mode(destination.family, tuple(
+                kept.get(leg, chi) for (leg, _), chi in zip(destination.family.stance, destination.coparameters,
+                                                             strict=True)))
+            return solve(aligned_source, aligned_destination, state)
+        return solve_aligned
+
+
+def default_experience_db() -> Path:
+    """Where experience lives unless told otherwise (survives restarts)."""
+    return Path("~/.local/share/rebar_planner/experience.sqlite").expanduser()

@@ -1,0 +1,349 @@
+"""contact_planner node: mode-graph search with experience, trials and plans over the TO servers.
+
+Subscribes ``/rebar_grid`` and ``/torso_path`` (latched). Serves ``/plan``
+(rebar_msgs_py/PlanTraversal) and the action ``/accumulate_experience``
+(rebar_msgs_py/AccumulateExperience, feedback per trial, cancel after the current
+transition). Publishes the latest lead on ``/contact_plan`` and ``/contact_plan/markers``,
+a planned trajectory on ``/whole_body_trajectory`` (all latched) and each trial on
+``/trial_report``. Transitions go to every SolveTransition server that is up. Experience
+lives in an SQLite store that survives restarts and crashes.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import rclpy
+from nav_msgs.msg import Path as PathMsg
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+from rebar_msgs_py.action import AccumulateExperience
+from rebar_msgs_py.msg import ContactPlan, TrialReport, WholeBodyTrajectory
+from rebar_msgs_py.msg import RebarGrid as RebarGridMsg
+from rebar_msgs_py.srv import PlanTraversal
+from visualization_msgs.msg import MarkerArray
+
+from rebar_planner.core.accumulate import (
+    END_CANCELLED,
+    END_GOAL,
+    END_NO_LEAD,
+    AccumulateParameters,
+    ExperienceAccumulator,
+    TrialRecord,
+)
+from rebar_planner.core.experience import ExperienceParameters
+from rebar_planner.core.experience_store import ExperienceKey, ExperienceStore
+from rebar_planner.core.grid import GridError, Pose2D, RebarGrid
+from rebar_planner.core.planning import GridPlanner, StartStateError, default_experience_db
+from rebar_planner.core.reachability import load_or_fit_reachability
+from rebar_planner.core.robot import RobotModel
+from rebar_planner.core.search import load_search_parameters
+from rebar_planner.core.torso import TorsoPathUnreachable, TorsoPlanner
+from rebar_planner.core.trajectory import WholeBodyTrajectory as CoreTrajectory
+from rebar_planner.nodes.conversions import MessageError, grid_from_msg, lead_to_msg, trajectory_to_msg
+from rebar_planner.nodes.markers import foothold_markers
+from rebar_planner.nodes.qos import LATCHED, RELIABLE
+from rebar_planner.nodes.transition_pool import NoTransitionServer, TransitionClientPool
+from rebar_planner.paths import config_path
+
+NAN = float("nan")
+
+
+def trial_report_msg(record: TrialRecord) -> TrialReport:
+    times = record.to_time_s
+    return TrialReport(
+        index=record.index, reached_goal=record.reached_goal, search_time=record.search_time_s,
+        to_time_min=NAN if times["min"] is None else times["min"],
+        to_time_mean=NAN if times["mean"] is None else times["mean"],
+        to_time_max=NAN if times["max"] is None else times["max"],
+        succeeded=record.succeeded, failed=record.failed, not_attempted=record.not_attempted,
+        path_cost=NAN if record.path_cost is None else record.path_cost, lead_length=record.lead_length)
+
+
+class ContactPlannerNode(Node):
+    """Owns the search, the experience store and the trial loop; thin over core/."""
+
+    def __init__(self) -> None:
+        super().__init__("contact_planner")
+        p = self.declare_parameter
+        p("robot_file", "")
+        p("search_params_file", "")
+        p("experience_params_file", "")
+        p("experience_db", "")
+        p("reachability_cache_dir", "")
+        p("use_torso_path", True)
+        p("plan_timeout", 600.0)  # s, default PlanTraversal budget
+        p("plan_attempts", 3)  # trials a PlanTraversal may run before it reports the failure
+        p("solver", "")  # TO method requested from the servers; "" = theirs
+        p("server_discovery_timeout", 30.0)  # s
+        p("transition_timeout", 300.0)  # s, one SolveTransition call
+        p("input_timeout", 10.0)  # s a request waits for a grid or torso path still on its way
+        value = lambda name: self.get_parameter(name).value  # noqa: E731
+
+        self.robot = RobotModel.from_yaml(value("robot_file") or None)
+        self.search_params = load_search_parameters(value("search_params_file") or config_path("params",
+                                                                                              "search.yaml"))
+        cache = value("reachability_cache_dir") or None
+        self.reachability = (load_or_fit_reachability(self.robot, self.search_params.reachability, cache)
+                             if cache else load_or_fit_reachability(self.robot, self.search_params.reachability))
+        experience_file = value("experience_params_file") or config_path("params", "experience.yaml")
+        self.experience_params = ExperienceParameters.from_yaml(experience_file)
+        self.cost_max = AccumulateParameters.from_yaml(experience_file).cost_max  # J_max
+        db = Path(value("experience_db")).expanduser() if value("experience_db") else default_experience_db()
+        db.parent.mkdir(parents=True, exist_ok=True)
+        self.store = ExperienceStore(db)
+        self.pool = TransitionClientPool(self, value("server_discovery_timeout"), value("transition_timeout"),
+                                         value("solver"))
+        self._grid: RebarGrid | None = None
+        self._planner: GridPlanner | None = None
+        self._torso_path: np.ndarray | None = None
+        self._state_lock = threading.Lock()
+        self._job_lock = threading.Lock()
+
+        inputs = MutuallyExclusiveCallbackGroup()
+        jobs = ReentrantCallbackGroup()
+        self.create_subscription(RebarGridMsg, "/rebar_grid", self._on_grid, LATCHED, callback_group=inputs)
+        self.create_subscription(PathMsg, "/torso_path", self._on_torso_path, LATCHED, callback_group=inputs)
+        self._plan_pub = self.create_publisher(ContactPlan, "/contact_plan", LATCHED)
+        self._markers_pub = self.create_publisher(MarkerArray, "/contact_plan/markers", LATCHED)
+        self._trajectory_pub = self.create_publisher(WholeBodyTrajectory, "/whole_body_trajectory", LATCHED)
+        self._report_pub = self.create_publisher(TrialReport, "/trial_report", RELIABLE)
+        self.create_service(PlanTraversal, "/plan", self._on_plan, callback_group=jobs)
+        self._action = ActionServer(self, AccumulateExperience, "/accumulate_experience", self._on_accumulate,
+                                    goal_callback=self._accept_goal, cancel_callback=lambda _: CancelResponse.ACCEPT,
+                                    callback_group=jobs)
+
+    # ------------------------------------------------------------------ inputs
+
+    def _on_grid(self, msg: RebarGridMsg) -> None:
+        try:
+            grid = grid_from_msg(msg)
+            planner = GridPlanner(grid, self.robot, self.search_params, self.reachability)
+        except (GridError, MessageError, ValueError) as exc:
+            self.get_logger().error(f"ignoring grid '{msg.name}': {exc}")
+            return
+        with self._state_lock:
+            if self._grid is not None and self._grid.fingerprint() != grid.fingerprint():
+                self._torso_path = None  # the old grid's; the torso planner sends the new one
+            self._grid, self._planner = grid, planner
+        self.get_logger().info(f"grid '{grid.name}' ({grid.fingerprint()[:12]}): mode graph ready")
+
+    def _on_torso_path(self, msg: PathMsg) -> None:
+        xy = np.array([[p.pose.position.x, p.pose.position.y] for p in msg.poses])
+        with self._state_lock:
+            self._torso_path = xy if len(xy) >= 2 else None
+
+    def _snapshot(self, need_torso_path: bool = False) -> tuple[RebarGrid | None, GridPlanner | None,
+                                                                np.ndarray | None]:
+        """Grid, planner and torso path now; waits up to ``input_timeout`` for those still missing."""
+        deadline = time.monotonic() + self.get_parameter("input_timeout").value
+        while True:
+            with self._state_lock:
+                state = self._grid, self._planner, self._torso_path
+            if (state[0] is not None and (state[2] is not None or not need_torso_path)) \
+                    or time.monotonic() > deadline:
+                return state
+            time.sleep(0.05)
+
+    # ------------------------------------------------------------------ shared trial machinery
+
+    def _accumulator(self, grid: RebarGrid, planner: GridPlanner, torso_path: np.ndarray | None,
+                     use_torso_path: bool, run_name: str, seed: int, on_trial, should_stop) -> ExperienceAccumulator:
+        key = ExperienceKey.of(self.robot.config.name, grid)
+        experience = self.store.load(grid, self.robot.config.name, self.experience_params,
+                                     self.robot.nominal_foot_offsets)
+        self.pool.reseed(seed)
+        solve = planner.consistent_solver(lambda s, d, x: self.pool.solve(grid, s, d, x))
+
+        def first_state_then(source, destination, state):
+            if state is None:  # the lead's first transition starts standing on its start footholds
+                state = planner.start_state(planner.last_search.lead)
+            return solve(source, destination, state)
+
+        def report(record: TrialRecord) -> None:
+            self._publish_lead(grid, planner, use_torso_path and torso_path is not None)
+            self._report_pub.publish(trial_report_msg(record))
+            on_trial(record)
+
+        return ExperienceAccumulator(
+            grid, experience, planner.lead_search(torso_path), first_state_then,
+            AccumulateParameters(cost_max=self.cost_max, use_torso_path=use_torso_path, run_name=run_name),
+            store=self.store, key=key, on_trial=report, should_stop=should_stop)
+
+    def _publish_lead(self, grid: RebarGrid, planner: GridPlanner, used_torso_path: bool,
+                      lead=None) -> ContactPlan | None:
+        """Publish ``lead`` (default: the last search's) on /contact_plan with its markers."""
+        result = planner.last_search
+        if result is None:
+            return None
+        msg = lead_to_msg(lead or result.lead, grid, planner.nominal_coms())
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.search_time = result.statistics.time_s
+        msg.expanded_nodes = result.statistics.expanded_nodes
+        msg.used_torso_path = used_torso_path
+        self._plan_pub.publish(msg)
+        self._markers_pub.publish(foothold_markers(msg, grid.frame_id))
+        return msg
+
+    # ------------------------------------------------------------------ accumulate action
+
+    def _accept_goal(self, goal: AccumulateExperience.Goal) -> GoalResponse:
+        if goal.trials == 0 or self._job_lock.locked():
+            return GoalResponse.REJECT
+        return GoalResponse.ACCEPT
+
+    def _on_accumulate(self, goal_handle) -> AccumulateExperience.Result:
+        goal = goal_handle.request
+        grid, planner, torso_path = self._snapshot(goal.use_torso_path)
+        result = AccumulateExperience.Result(first_success_trial=-1)
+        if not self._job_lock.acquire(blocking=False):
+            goal_handle.abort()
+            result.message = "another planning job is running"
+            return result
+        try:
+            run_name = "torso" if goal.use_torso_path else "no_torso"
+            if grid is None:
+                goal_handle.abort()
+                result.message = "no grid received on /rebar_grid"
+                return result
+            if goal.use_torso_path and torso_path is None:
+                goal_handle.abort()
+                result.message = "no torso path received on /torso_path"
+                return result
+
+            def feedback(record: TrialRecord) -> None:
+                goal_handle.publish_feedback(AccumulateExperience.Feedback(report=trial_report_msg(record),
+                                                                           trials_completed=record.index + 1))
+
+            accumulator = self._accumulator(grid, planner, torso_path, goal.use_torso_path, run_name, goal.seed,
+                                            feedback, lambda: goal_handle.is_cancel_requested)
+            outcome = accumulator.run(goal.trials)
+            records = self.store.trials(accumulator.key, run_name)
+            first = next((r["index"] for r in records if r["reached_goal"]), -1)
+            result.trials_completed = len(records)
+            result.first_success_trial = first
+            result.success = first >= 0
+            result.message = (f"{len(outcome.trials)} trials this call ({outcome.stopped}); "
+                              f"{len(records)} in run '{run_name}'; first success: {first if first >= 0 else 'none'}")
+            if outcome.stopped == END_CANCELLED:
+                goal_handle.canceled()
+            else:
+                goal_handle.succeed()
+        except (NoTransitionServer, StartStateError) as exc:
+            goal_handle.abort()
+            result.message = str(exc)
+        finally:
+            self._job_lock.release()
+        self.get_logger().info(f"accumulation: {result.message}")
+        return result
+
+    # ------------------------------------------------------------------ plan service
+
+    def _on_plan(self, request: PlanTraversal.Request, response: PlanTraversal.Response) -> PlanTraversal.Response:
+        started = time.monotonic()
+        grid, planner, torso_path = self._snapshot(request.use_torso_path and request.use_grid_poses)
+        status, message = self._validate(request, grid)
+        if status != PlanTraversal.Response.OK:
+            response.status, response.message = status, message
+            return response
+        if not self._job_lock.acquire(blocking=False):
+            response.status, response.message = PlanTraversal.Response.TIMEOUT, "another planning job is running"
+            return response
+        try:
+            return self._plan(request, response, grid, planner, torso_path, started)
+        finally:
+            self._job_lock.release()
+
+    def _validate(self, request: PlanTraversal.Request, grid: RebarGrid | None) -> tuple[int, str]:
+        if grid is None:
+            return PlanTraversal.Response.NO_GRID, "no grid received on /rebar_grid yet"
+        numbers = [request.timeout] + ([] if request.use_grid_poses else
+                                       [request.start.x, request.start.y, request.start.theta,
+                                        request.goal.x, request.goal.y, request.goal.theta])
+        if not all(math.isfinite(v) for v in numbers) or request.timeout < 0.0:
+            return PlanTraversal.Response.INVALID_REQUEST, f"non-finite or negative number in the request: {numbers}"
+        if not request.use_grid_poses:
+            lo, hi = grid.extent()
+            for name, pose in (("start", request.start), ("goal", request.goal)):
+                if not (lo[0] <= pose.x <= hi[0] and lo[1] <= pose.y <= hi[1]):
+                    return PlanTraversal.Response.INVALID_REQUEST, f"{name} ({pose.x}, {pose.y}) is off the mat"
+        return PlanTraversal.Response.OK, ""
+
+    def _plan(self, request, response, grid: RebarGrid, planner: GridPlanner, torso_path, started: float):
+        key = ExperienceKey.of(self.robot.config.name, grid)
+        if not self.store.update_ids(key):
+            response.status = PlanTraversal.Response.NO_EXPERIENCE
+            response.message = f"no experience yet for grid '{grid.name}': run the accumulate_experience action"
+            return response
+        if not request.use_grid_poses:
+            start = Pose2D(request.start.x, request.start.y, request.start.theta)
+            goal = Pose2D(request.goal.x, request.goal.y, request.goal.theta)
+            planner = GridPlanner(grid, self.robot, self.search_params, self.reachability, start, goal)
+            torso_path = None
+            if request.use_torso_path:
+                try:
+                    torso_path = TorsoPlanner(grid).plan(start.xy, goal.xy).points_xy
+                except TorsoPathUnreachable as exc:
+                    response.status, response.message = PlanTraversal.Response.GOAL_UNREACHABLE, str(exc)
+                    return response
+        elif request.use_torso_path and torso_path is None:
+            response.status, response.message = PlanTraversal.Response.NO_GRID, "no torso path on /torso_path yet"
+            return response
+        budget = request.timeout or self.get_parameter("plan_timeout").value
+        deadline = started + budget
+        accumulator = self._accumulator(grid, planner, torso_path, request.use_torso_path, "plan", 0,
+                                        lambda record: None, lambda: time.monotonic() > deadline)
+        last = "no attempt"
+        try:
+            for _ in range(max(1, int(self.get_parameter("plan_attempts").value))):
+                trial = accumulator.run_trial(accumulator.next_index())
+                if trial.record.end == END_GOAL:
+                    return self._planned(response, grid, planner, trial, request.use_torso_path)
+                last = trial.record.message
+                if trial.record.end == END_NO_LEAD:
+                    response.status, response.message = PlanTraversal.Response.GOAL_UNREACHABLE, last
+                    return response
+                if time.monotonic() > deadline or trial.record.end == END_CANCELLED:
+                    response.status = PlanTraversal.Response.TIMEOUT
+                    response.message = f"no plan within {budget:.0f} s: {last}"
+                    return response
+        except (NoTransitionServer, StartStateError) as exc:
+            response.status, response.message = PlanTraversal.Response.SOLVER_FAILURE, str(exc)
+            return response
+        response.status, response.message = PlanTraversal.Response.SOLVER_FAILURE, last
+        return response
+
+    def _planned(self, response, grid: RebarGrid, planner: GridPlanner, trial, used_torso_path: bool):
+        plan = self._publish_lead(grid, planner, used_torso_path, trial.lead)
+        trajectory = trajectory_to_msg(CoreTrajectory.concatenate(trial.segments), grid.frame_id)
+        trajectory.header.stamp = plan.header.stamp
+        self._trajectory_pub.publish(trajectory)
+        response.success, response.status = True, PlanTraversal.Response.OK
+        response.message = f"planned {len(trial.lead.modes)} modes, cost {trial.record.path_cost:.4g}"
+        response.plan, response.trajectory = plan, trajectory
+        return response
+
+
+def main(args: list[str] | None = None) -> None:
+    rclpy.init(args=args)
+    node = ContactPlannerNode()
+    executor = MultiThreadedExecutor(num_threads=4)
+    executor.add_node(node)
+    try:
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.store.close()
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,171 @@
+"""Mode transition graph (paper sections IV-A, IV-B): slices, transitions, nominal CoM, goal."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from rebar_planner.core.grid import load_grid, parse_grid
+from rebar_planner.core.mode_graph import (
+    ModeGraph,
+    ModeGraphParameters,
+    NominalStance,
+    fit_planar_placement,
+    to_base_frame,
+)
+from rebar_planner.core.modes import LEGS
+from rebar_planner.core.reachability import ReachabilityParameters, load_or_fit_reachability
+from rebar_planner.core.robot import RobotModel
+
+GRIDS = __import__("pathlib").Path(__file__).resolve().parents[1] / "config" / "grids"
+
+
+@pytest.fixture(scope="module")
+def robot_and_reach(request):
+    robot = RobotModel.from_yaml()
+    cache = request.config.cache.mkdir("rebar_reachability")
+    return robot, load_or_fit_reachability(robot, ReachabilityParameters(), cache)
+
+
+@pytest.fixture(scope="module")
+def case1(robot_and_reach):
+    robot, reach = robot_and_reach
+    return ModeGraph.for_robot(load_grid(GRIDS / "case1.yaml"), robot, reach)
+
+
+def test_planar_placement_recovers_a_rigid_motion():
+    rng = np.random.default_rng(3)
+    offsets = rng.normal(size=(4, 2))
+    for _ in range(20):
+        yaw, t = rng.uniform(-math.pi, math.pi), rng.normal(size=2)
+        c, s = math.cos(yaw), math.sin(yaw)
+        points = offsets @ np.array([[c, -s], [s, c]]).T + t
+        base, fitted_yaw = fit_planar_placement(points, offsets)
+        assert base == pytest.approx(t, abs=1e-12)
+        assert math.remainder(float(fitted_yaw) - yaw, 2 * math.pi) == pytest.approx(0.0, abs=1e-12)
+        assert to_base_frame(points, base, fitted_yaw) == pytest.approx(offsets, abs=1e-12)
+
+
+def test_slices_cover_every_bar(case1):
+    width = case1.params.slice_width_m
+    for bar in case1.grid.bars:
+        chis = case1.slice_chis[case1.slice_bar_ids == bar.id]
+        n = math.ceil(bar.length_m / width - 1e-9)
+        assert len(chis) == n
+        assert chis == pytest.approx((np.arange(n) + 0.5) / n)
+        assert [case1.slice_index(bar.id, c) for c in chis] == list(range(n))
+
+
+def test_nominal_com_of_the_nominal_stance_is_the_robots(robot_and_reach):
+    robot, reach = robot_and_reach
+    stance = NominalStance.from_robot(robot, 0.0127)
+    x, y, yaw = 0.4, 0.3, 0.3
+    q = robot.nominal_configuration(x, y, yaw)
+    feet = robot.foot_positions(q)
+    # A grid with one short bar under each nominal foot, the bar axis below the foot sphere.
+    bars = [{"id": i, "start": [f[0] - 0.01, f[1], 0.0], "end": [f[0] + 0.01, f[1], 0.0]} for i, f in enumerate(feet)]
+    grid = parse_grid({"version": 1, "name": "feet", "bars": bars, "start": {"x": x, "y": y, "yaw": yaw},
+                       "goal": {"x": x, "y": y}})
+    graph = ModeGraph(grid, stance, reach)
+    lift = robot.config.foot_radius_m + 0.5 * 0.0127  # foot sphere centre above the bar axis
+    expected = robot.com(q) + np.array([0.0, 0.0, lift - robot.config.foot_radius_m])
+    assert graph.com(graph.start_node()) == pytest.approx(expected, abs=1e-9)
+    assert graph.is_goal(graph.start_node())
+
+
+def test_start_mode_is_the_snapped_nominal_stance(case1, robot_and_reach):
+    robot, _ = robot_and_reach
+    start = case1.start_node()
+    assert LEGS[start.swing] == case1.params.footfall_sequence[0]
+    pose = case1.grid.start
+    targets = robot.foot_positions(robot.nominal_configuration(pose.x, pose.y, pose.yaw))
+    for foothold, target in zip(case1.start_footholds, targets, strict=True):
+        nearest = case1.grid.nearest_bar_point(np.array([target[0], target[1], 0.0]))
+        point = case1.grid.point_on_bar(foothold.bar_id, foothold.coparameter)
+        assert np.linalg.norm(point[:2] - target[:2]) == pytest.approx(np.linalg.norm(nearest.point[:2] - target[:2]),
+                                                                       abs=1e-9)
+    assert np.linalg.norm(case1.com(start)[:2] - pose.xy) < 0.05
+
+
+def _touchdown_reachable(graph, reach, points_xy):
+    """Independent check: fit the base to four footholds, test each foot's superquadric."""
+    base, yaw = fit_planar_placement(points_xy, graph.stance.foot_offsets_xy)
+    local = to_base_frame(points_xy, base, yaw)
+    return all(bool(reach.regions[leg].contains(local[i])) for i, leg in enumerate(LEGS))
+
+
+def test_successors_are_exactly_the_reachable_landings(case1, robot_and_reach):
+    _, reach = robot_and_reach
+    graph = case1
+    node = graph.start_node()
+    for _ in range(4):  # one gait cycle: each leg swings once
+        succ = graph.successors(node)
+        assert succ.nodes, "the start of case 1 must have successors"
+        src = graph.data(node)
+        seq = graph.params.footfall_sequence
+        nxt = LEGS.index(seq[(seq.index(LEGS[node.swing]) + 1) % 4])
+        common = [i for i in range(4) if i not in (node.swing, nxt)]
+        expected = set()
+        for k in range(len(graph.slice_bar_ids)):
+            bar, chi = int(graph.slice_bar_ids[k]), float(graph.slice_chis[k])
+            if graph.params.distinct_stance_bars and bar in (node.bars[common[0]], node.bars[common[1]]):
+                continue
+            touch = src.points[:, :2].copy()
+            touch[node.swing] = graph.slice_points[k, :2]
+            if not _touchdown_reachable(graph, reach, touch):
+                continue
+            bars, chis = list(node.bars), list(node.chis)
+            bars[node.swing], chis[node.swing] = bar, chi
+            bars[nxt], chis[nxt] = -1, -1.0
+            candidate = type(node)(nxt, tuple(bars), tuple(chis))
+            if np.linalg.norm(graph.com(candidate)[:2] - src.com[:2]) <= graph.params.max_com_step_m:
+                expected.add(candidate)
+        assert set(succ.nodes) == expected
+        for dest in succ.nodes:
+            assert dest.swing == nxt  # the footfall sequence
+            for i in common:  # the feet that stay keep bar and coparameter exactly
+                assert dest.bars[i] == node.bars[i] and dest.chis[i] == node.chis[i]
+        node = max(succ.nodes, key=lambda n: graph.com(n)[0])  # walk forward
+
+
+def test_successor_arrays_match_the_modes(case1):
+    succ = case1.successors(case1.start_node())
+    for k, dest in enumerate(succ.nodes):
+        mode = case1.mode(dest)
+        assert succ.families[succ.destination_family[k]] == mode.family
+        assert tuple(succ.chi_destination[k]) == mode.coparameters
+        assert succ.com[k] == pytest.approx(case1.com(dest))
+        assert tuple(succ.chi_source[k]) == case1.mode(case1.start_node()).coparameters
+
+
+def test_goal_test_uses_the_tolerance(case1):
+    start = case1.start_node()
+    distance = np.linalg.norm(case1.com(start)[:2] - case1.goal_com[:2])
+    assert not case1.is_goal(start) and distance > 1.0
+    loose = ModeGraph(case1.grid, case1.stance, case1.reachability,
+                      ModeGraphParameters(goal_tolerance_m=distance + 1e-6))
+    assert loose.is_goal(loose.start_node())
+
+
+def test_bad_parameters_are_rejected():
+    with pytest.raises(ValueError, match="footfall_sequence"):
+        ModeGraphParameters.from_dict({"footfall_sequence": ["RL", "FL", "RR", "RR"]})
+    with pytest.raises(ValueError, match="slice_width_m"):
+        ModeGraphParameters.from_dict({"slice_width_m": -0.05})
+    with pytest.raises(ValueError, match="unknown parameter 'width'"):
+        ModeGraphParameters.from_dict({"width": 0.05})
+    assert ModeGraphParameters.from_dict({"footfall_sequence": "FL FR RL RR"}).footfall_sequence == LEGS
+
+
+def test_start_and_goal_poses_can_differ_from_the_grids(case1):
+    from rebar_planner.core.grid import Pose2D
+
+    graph = ModeGraph(case1.grid, case1.stance, case1.reachability, case1.params,
+                      start_pose=Pose2D(0.6, 0.75, 0.0), goal_pose=Pose2D(1.2, 0.6, 0.0))
+    assert np.linalg.norm(graph.com(graph.start_node())[:2] - [0.6, 0.75]) < 0.05
+    assert np.linalg.norm(graph.goal_com[:2] - [1.2, 0.6]) < 0.05
+    with pytest.raises(ValueError, match="start pose must be finite"):
+        ModeGraph(case1.grid, case1.stance, case1.reachability, start_pose=Pose2D(float("nan"), 0.0, 0.0))
+
