@@ -6,7 +6,6 @@ separate node process in the harness's isolated domain; the caller talks to them
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -65,8 +64,12 @@ def start_planning_stack(harness: Harness, options: StackOptions) -> None:
 
 
 def accumulate(harness: Harness, trials: int, seed: int, use_torso_path: bool,
-               on_report: Callable[[dict], None], timeout_s: float = 3600.0) -> dict:
-    """Run the AccumulateExperience action; ``on_report`` gets each trial's record as it arrives."""
+               on_report: Callable[[dict], None], timeout_s: float = 3600.0,
+               stop_when: Callable[[list[dict]], bool] | None = None) -> dict:
+    """Run the AccumulateExperience action; ``on_report`` gets each trial's record as it arrives.
+
+    ``stop_when(records)`` true cancels the goal (the node stops after the current transition).
+    """
     from rclpy.action import ActionClient
     from rebar_msgs_py.action import AccumulateExperience
 
@@ -74,13 +77,28 @@ def accumulate(harness: Harness, trials: int, seed: int, use_torso_path: bool,
     try:
         harness.spin_until(client.server_is_ready, 60.0, "the accumulate_experience action")
         goal = AccumulateExperience.Goal(trials=trials, seed=seed, use_torso_path=use_torso_path)
-        sent = client.send_goal_async(goal, feedback_callback=lambda f: on_report(trial_record(f.feedback.report)))
+        records: list[dict] = []
+
+        def on_feedback(feedback) -> None:
+            records.append(trial_record(feedback.feedback.report))
+            on_report(records[-1])
+
+        sent = client.send_goal_async(goal, feedback_callback=on_feedback)
         harness.spin_until(sent.done, 60.0, "the accumulation goal to be accepted")
         handle = sent.result()
         if not handle.accepted:
             raise PipelineError("contact_planner rejected the accumulation goal")
         result = handle.get_result_async()
-        harness.spin_until(result.done, timeout_s, "experience accumulation")
+        cancelled = False
+
+        def finished() -> bool:
+            nonlocal cancelled
+            if stop_when is not None and not cancelled and stop_when(records):
+                handle.cancel_goal_async()
+                cancelled = True
+            return result.done()
+
+        harness.spin_until(finished, timeout_s, "experience accumulation")
         r = result.result().result
         return {"success": r.success, "message": r.message, "trials_completed": r.trials_completed,
                 "first_success_trial": None if r.first_success_trial < 0 else r.first_success_trial}
@@ -114,6 +132,22 @@ def plan(harness: Harness, use_torso_path: bool, timeout_s: float = 600.0):
     return harness.call(PlanTraversal, PLAN_SERVICE, request, timeout_s=timeout_s + 30.0)
 
 
-def write_jsonl(path: Path, records: list[dict]) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text("".join(json.dumps(r) + "\n" for r in records))
+def restart_contact_planner(harness: Harness, experience_db: Path, use_torso_path: bool,
+                            timeout_s: float = 120.0) -> None:
+    """Replace the running contact_planner by one on another experience store."""
+    for process in list(harness.processes):
+        if process.name == "contact_planner":
+            harness.stop(process)
+    harness.start("contact_planner", parameters={"experience_db": str(experience_db),
+                                                 "use_torso_path": use_torso_path},
+                  ready_service=PLAN_SERVICE, timeout_s=timeout_s)
+
+
+def trials_until(records: list[dict], consecutive: int) -> int | None:
+    """Trials run until ``consecutive`` trials in a row reached the goal (1-based), or None."""
+    streak = 0
+    for count, record in enumerate(sorted(records, key=lambda r: r["index"]), start=1):
+        streak = streak + 1 if record["reached_goal"] else 0
+        if streak >= consecutive:
+            return count
+    return None

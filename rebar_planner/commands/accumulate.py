@@ -23,6 +23,18 @@ def register(subparsers) -> None:
     parser.set_defaults(func=run)
 
 
+def committed_trials(db: Path, grid, use_torso_path: bool) -> list[dict]:
+    """Trials a previous (perhaps crashed) run already committed: a resumed run continues after them."""
+    from rebar_planner.core.experience_store import ExperienceKey, ExperienceStore
+    from rebar_planner.core.robot import RobotConfig
+
+    if not db.exists():
+        return []
+    with ExperienceStore(db) as store:
+        key = ExperienceKey.of(RobotConfig.from_yaml().name, grid)
+        return store.trials(key, "torso" if use_torso_path else "no_torso")
+
+
 def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
@@ -45,6 +57,8 @@ def run(args: argparse.Namespace) -> int:
     jsonl = out / "trials.jsonl"
     records: list[dict] = []
     bar = tqdm(total=args.trials, desc=f"accumulating on {grid.name}", unit="trial")
+    previous = committed_trials(db, grid, not args.no_torso_path)
+    bar.update(len(previous))
 
     def on_report(record: dict) -> None:
         records.append(record)
@@ -53,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
         bar.n = record["index"] + 1
         bar.set_postfix(goal=sum(r["reached_goal"] for r in records), refresh=True)
 
-    jsonl.write_text("")
+    jsonl.write_text("".join(json.dumps(r) + "\n" for r in previous))
     options = StackOptions(grid_path(args.grid), db, servers=args.servers, use_torso_path=not args.no_torso_path)
     try:
         with Harness(log_dir=out / "logs") as harness:
@@ -63,7 +77,7 @@ def run(args: argparse.Namespace) -> int:
         raise CommandError(str(exc)) from None
     finally:
         bar.close()
-    save_trial_figures(records, out, title=f"{grid.name}: {'with' if not args.no_torso_path else 'without'} torso path")
+    save_trial_figures(previous + records, out, title=f"{grid.name}: {'with' if not args.no_torso_path else 'without'} torso path")
     summary.update(grid=grid.name, use_torso_path=not args.no_torso_path, trials_this_session=len(records),
                    experience=str(db))
     (out / "summary.json").write_text(json.dumps(summary, indent=2))

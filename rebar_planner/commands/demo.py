@@ -1,0 +1,326 @@
+"""`rebar demo`: the main job. Accumulate experience, plan, execute the plan in the simulator, record, report.
+
+Every node runs as its own process through the launch-free harness: the planning stack
+(grid_map, torso_planner, to_server x K, contact_planner; rebar_planner/pipeline.py), the
+recorder (all project topics into DIR/bag), then sim + controller (rebar_planner/execution.py).
+DIR gets report.md, summary.json, the figures and the node logs. A part that fails is named
+with its reason (one line, exit code 1), and the report is still written with what there is.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import shutil
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from rebar_planner.commands import CommandError
+
+DEFAULT_TRIALS = 10
+DEFAULT_TIME_BUDGET_S = 540.0  # the whole demo must finish within 10 minutes on a 2-core machine
+PLAN_RESERVE_S = 60.0  # wall time kept back from accumulation for planning
+EXECUTION_RESERVE_S = 150.0  # and for the execution in the simulator
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser("demo", help="accumulate experience, plan, execute in the simulator, report")
+    parser.add_argument("--scenario", default="case1", help="scenario name (config/grids) or grid file (default case1)")
+    parser.add_argument("--out", type=Path, default=Path("out/demo"), help="output directory (default out/demo)")
+    parser.add_argument("--trials", type=int, default=DEFAULT_TRIALS,
+                        help=f"experience accumulation trials (default {DEFAULT_TRIALS})")
+    parser.add_argument("--servers", type=int, default=1, help="to_server processes (default 1)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the sampled TO targets (default 0)")
+    parser.add_argument("--time-budget", type=float, default=DEFAULT_TIME_BUDGET_S, dest="time_budget_s",
+                        help=f"wall seconds for the whole run (default {DEFAULT_TIME_BUDGET_S:.0f})")
+    parser.set_defaults(func=run)
+
+
+class _Run:
+    """The stages of one demo run, each timed and recorded; a failed stage does not raise."""
+
+    def __init__(self, budget_s: float) -> None:
+        from rebar_planner.report import Stage
+
+        self.stages: list[Stage] = []
+        self._stage = Stage
+        self.deadline = time.monotonic() + budget_s
+
+    def left_s(self) -> float:
+        return self.deadline - time.monotonic()
+
+    def ok(self, name: str) -> bool:
+        return any(s.name == name and s.status == "ok" for s in self.stages)
+
+    def skip(self, name: str, reason: str) -> None:
+        self.stages.append(self._stage(name, "skipped", reason))
+
+    def stage(self, name: str, work: Callable[[], str | None], expected: tuple[type[Exception], ...]) -> bool:
+        """Run ``work``; its return value is the stage's detail, an expected exception its failure reason."""
+        started = time.monotonic()
+        try:
+            detail, status = work() or "", "ok"
+        except expected as exc:
+            detail, status = (str(exc).strip().splitlines() or [type(exc).__name__])[0], "failed"
+        self.stages.append(self._stage(name, status, detail, time.monotonic() - started))
+        return status == "ok"
+
+    def fail(self, name: str, reason: str) -> None:
+        self.stages.append(self._stage(name, "failed", reason))
+
+
+def _prepare_out(out: Path) -> None:
+    """A fresh output folder content: the previous run's bag and experience would mix with this run's."""
+    out.mkdir(parents=True, exist_ok=True)
+    bag = out / "bag"
+    if bag.exists():
+        if not (bag / "metadata.yaml").exists() and not any(bag.glob("*.mcap")):
+            raise CommandError(f"{bag} exists and is not a bag; not overwriting it")
+        shutil.rmtree(bag)
+    for stale in ("experience.sqlite", "trials.jsonl", "summary.json", "report.md"):
+        (out / stale).unlink(missing_ok=True)
+
+
+def _plan_summary(response, grid) -> dict:
+    from rebar_planner.nodes.conversions import trajectory_from_msg
+
+    summary: dict[str, Any] = {"success": bool(response.success), "status": int(response.status),
+                               "message": response.message}
+    if response.success:
+        trajectory = trajectory_from_msg(response.trajectory)
+        summary.update(transitions=len(response.plan.modes), cost=float(response.plan.cost),
+                       search_time_s=float(response.plan.search_time), knots=trajectory.knots,
+                       duration_s=trajectory.duration_s, used_torso_path=bool(response.plan.used_torso_path),
+                       footholds=[{"mode": i, "leg": f.leg, "bar_id": int(f.bar_id),
+                                   "coparameter": float(f.coparameter)}
+                                  for i, mode in enumerate(response.plan.modes) for f in mode.stance])
+    return summary
+
+
+def _foothold_points(response) -> list[tuple[str, Any]]:
+    import numpy as np
+
+    feet = [(f.leg, np.array([f.position.x, f.position.y, f.position.z])) for f in response.plan.start_footholds]
+    feet += [(f.leg, np.array([f.position.x, f.position.y, f.position.z]))
+             for mode in response.plan.modes for f in mode.stance]
+    return feet
+
+
+def _accumulate_within(harness, trials: int, seed: int, on_report: Callable[[dict], None], budget_s: float,
+                       cancel_grace_s: float = 180.0) -> dict:
+    """The AccumulateExperience action (as pipeline.accumulate), cancelled when ``budget_s`` wall seconds are up:
+    the contact planner stops after its current transition and the trials done so far count."""
+    from rclpy.action import ActionClient
+    from rebar_msgs_py.action import AccumulateExperience
+
+    from rebar_planner.harness import HarnessError
+    from rebar_planner.pipeline import ACCUMULATE_ACTION, PipelineError, trial_record
+
+    client = ActionClient(harness.node, AccumulateExperience, ACCUMULATE_ACTION)
+    try:
+        harness.spin_until(client.server_is_ready, 60.0, f"the {ACCUMULATE_ACTION} action")
+        goal = AccumulateExperience.Goal(trials=trials, seed=seed, use_torso_path=True)
+        sent = client.send_goal_async(goal, feedback_callback=lambda f: on_report(trial_record(f.feedback.report)))
+        harness.spin_until(sent.done, 60.0, "the accumulation goal to be accepted")
+        handle = sent.result()
+        if not handle.accepted:
+            raise PipelineError("contact_planner rejected the accumulation goal (is another job running?)")
+        done = handle.get_result_async()
+        cut = False
+        try:
+            harness.spin_until(done.done, budget_s, "experience accumulation")
+        except HarnessError:
+            cut = True
+            handle.cancel_goal_async()
+            harness.spin_until(done.done, cancel_grace_s, "the contact planner to stop after the cancel")
+        r = done.result().result
+        return {"success": bool(r.success), "message": r.message, "trials_completed": int(r.trials_completed),
+                "first_success_trial": None if r.first_success_trial < 0 else int(r.first_success_trial),
+                "stopped_by_time_budget": cut, "budget_s": budget_s}
+    finally:
+        client.destroy()
+
+
+def _bag_figures(bag_dir: Path, out: Path, figures: dict, summary: dict) -> None:
+    """Top view and joint states from what the recorder wrote (as `rebar bag plot` draws them)."""
+    from rebar_planner.bag import BagError, BagReader
+    from rebar_planner.bag import series as s
+    from rebar_planner.bag.plots import plot_joint_states, plot_top_view
+
+    try:
+        reader = BagReader(bag_dir)
+        info = reader.summary()
+        summary["bag"] = {"path": str(bag_dir), "message_count": info["message_count"],
+                          "complete": info["complete"],
+                          "topics": {t["name"]: t["message_count"] for t in info["topics"]}}
+        topics = reader.topics
+        odom = s.odometry(reader, "/odom") if "/odom" in topics else None
+        reference = s.reference_trajectory(reader, "/whole_body_trajectory") \
+            if "/whole_body_trajectory" in topics else None
+        torso = s.path_xy(reader, "/torso_path") if "/torso_path" in topics else None
+        grid = s.grid_geometry(reader, "/rebar_grid") if "/rebar_grid" in topics else None
+        if odom is not None or reference is not None:
+            figures["base_top_view_from_the_bag"] = plot_top_view(out / "base_top_view.png", odom, reference, torso,
+                                                                  grid)
+        if "/joint_states" in topics:
+            figures["joint_states_from_the_bag"] = plot_joint_states(out / "joint_states.png",
+                                                                     s.joint_states(reader, "/joint_states"))
+        if torso is not None:
+            summary.setdefault("torso_path_xy", torso.tolist())
+    except BagError as exc:
+        summary["bag"] = {"path": str(bag_dir), "error": str(exc)}
+
+
+def run(args: argparse.Namespace) -> int:
+    import numpy as np
+    from tqdm import tqdm
+
+    from rebar_planner import execution as ex
+    from rebar_planner import report
+    from rebar_planner.core.grid import GridError, load_grid
+    from rebar_planner.core.robot import RobotModel
+    from rebar_planner.figures import save_top_view, save_trial_figures
+    from rebar_planner.harness import Harness, HarnessError
+    from rebar_planner.paths import grid_path
+    from rebar_planner.pipeline import PipelineError, StackOptions, plan, start_planning_stack
+
+    if args.trials < 1 or args.servers < 1:
+        raise CommandError(f"--trials and --servers must be at least 1, got {args.trials} and {args.servers}")
+    if not args.time_budget_s > 0:
+        raise CommandError(f"--time-budget must be positive, got {args.time_budget_s}")
+    grid_file = grid_path(args.scenario)
+    try:
+        grid = load_grid(grid_file)
+    except (GridError, OSError) as exc:
+        raise CommandError(f"scenario {args.scenario!r}: {exc}") from None
+    out: Path = args.out
+    _prepare_out(out)
+    robot = RobotModel.from_yaml()
+    run_ = _Run(args.time_budget_s)
+    records: list[dict] = []
+    summary: dict[str, Any] = {"scenario": args.scenario, "grid_name": grid.name, "grid_file": str(grid_file),
+                               "trials_requested": args.trials, "servers": args.servers, "seed": args.seed}
+    figures: dict[str, Path] = {}
+    state: dict[str, Any] = {}
+    expected = (PipelineError, HarnessError, ex.ExecutionError)
+    jsonl = out / "trials.jsonl"
+    jsonl.write_text("")
+
+    def on_report(record: dict) -> None:
+        records.append(record)
+        with jsonl.open("a") as f:
+            f.write(json.dumps(record) + "\n")
+        bar.n = len(records)
+        bar.set_postfix(goal=sum(r["reached_goal"] for r in records), refresh=True)
+
+    def do_accumulate() -> str:
+        timeout = run_.left_s() - PLAN_RESERVE_S - EXECUTION_RESERVE_S
+        if timeout <= 0:
+            raise PipelineError(f"no time left for accumulation ({run_.left_s():.0f} s of the budget remain)")
+        result = _accumulate_within(harness, args.trials, args.seed, on_report, timeout)
+        summary["accumulation_result"] = result
+        cut = f"stopped by the time budget ({timeout:.0f} s) after {len(records)} of {args.trials} trials; " \
+            if result["stopped_by_time_budget"] else ""
+        if not result["success"]:
+            raise PipelineError(f"{cut}no trial reached the goal: {result['message']}")
+        return f"{cut}{result['message']}"
+
+    def do_plan() -> str:
+        response = plan(harness, True, timeout_s=max(min(PLAN_RESERVE_S, run_.left_s() - EXECUTION_RESERVE_S), 10.0))
+        state["plan"] = response
+        summary["plan"] = _plan_summary(response, grid)
+        if not response.success:
+            raise PipelineError(f"no plan (status {response.status}): {response.message}")
+        return f"{len(response.plan.modes)} modes, cost {response.plan.cost:.3f}"
+
+    def do_execute() -> str:
+        from rebar_planner.nodes.conversions import trajectory_from_msg
+
+        trajectory = trajectory_from_msg(state["plan"].trajectory)
+        ex.start_execution_nodes(harness, None if run_.ok("planning stack") else grid_file)
+        params = ex.ExecutionParameters(max_run_timeout_wall_s=max(run_.left_s() - 30.0, 30.0))
+        with tqdm(total=round(trajectory.duration_s, 2), desc="executing in the simulator", unit="sim s") as pbar:
+            def on_feedback(time_from_start_s: float, error_m: float) -> None:
+                pbar.n = round(time_from_start_s, 2)
+                pbar.set_postfix(error_mm=f"{1e3 * error_m:.1f}", refresh=True)
+
+            result = ex.execute_trajectory(harness, trajectory, grid, robot, params, on_feedback)
+        state["execution"] = result
+        summary["execution"] = result.to_dict()
+        if not result.success:
+            raise ex.ExecutionError(f"the controller did not track the plan to its end: {result.message}")
+        return result.message
+
+    bar = tqdm(total=args.trials, desc=f"accumulating experience on {grid.name}", unit="trial")
+    try:
+        with Harness(log_dir=out / "logs", env={"PYTHONPATH": str(ex.package_source_root())}) as harness:
+            def start_recorder() -> str:
+                state["recorder"] = ex.start_recorder(harness, out / "bag")
+                return f"recording into {out / 'bag'}"
+
+            run_.stage("recorder", start_recorder, expected)
+            options = StackOptions(grid_file, out / "experience.sqlite", servers=args.servers)
+            run_.stage("planning stack", lambda: start_planning_stack(harness, options), expected)
+            if run_.ok("planning stack"):
+                run_.stage("accumulate", do_accumulate, expected)
+                run_.stage("plan", do_plan, expected)
+            else:
+                run_.skip("accumulate", "the planning stack did not start")
+                run_.skip("plan", "the planning stack did not start")
+            bar.close()
+            if run_.ok("plan"):
+                run_.stage("execute", do_execute, expected)
+            else:
+                run_.skip("execute", "no plan to execute")
+            if "recorder" in state:
+                code = ex.stop_node(harness, state["recorder"])
+                if code != 0:
+                    run_.fail("recording", f"the recorder exited with code {code} (log in {out / 'logs'})")
+    finally:
+        bar.close()
+
+    summary["accumulation"] = report.accumulation_numbers(records)
+    for path in save_trial_figures(records, out, title=f"{grid.name}: experience accumulation"):
+        figures["trials"] = path
+    if "recorder" in state:
+        _bag_figures(out / "bag", out, figures, summary)
+    torso = summary.pop("torso_path_xy", None)
+    torso_xy = np.asarray(torso) if torso else None
+    if state.get("plan") is not None and state["plan"].success:
+        figures["plan_top_view"] = save_top_view(grid, out / "plan_top_view.png", torso_xy,
+                                                 _foothold_points(state["plan"]),
+                                                 title=f"{grid.name}: planned footholds and torso path")
+    else:
+        figures["scenario_top_view"] = save_top_view(grid, out / "scenario_top_view.png", torso_xy,
+                                                     title=f"{grid.name}: scenario (no plan)")
+    execution = state.get("execution")
+    if execution is not None and execution.measured is not None:
+        from rebar_planner.core.tracking import plot_tracking
+
+        m = execution.measured
+        figures["tracking"] = plot_tracking(out / "tracking.png", m.time_s, m.base_position,
+                                            m.reference_base_position, m.foot_positions, m.reference_foot_positions,
+                                            execution.tracking)
+    summary["stages"] = [s.to_dict() for s in run_.stages]
+    summary["figures"] = {name: str(path) for name, path in figures.items()}
+    summary["failure"] = report.failure_line(run_.stages)
+    (out / "summary.json").write_text(json.dumps(_json_safe(summary), indent=2) + "\n")
+    path = report.write_report(out, summary, figures)
+    print(f"report: {path}")
+    if summary["failure"]:
+        raise CommandError(f"{summary['failure']} (report in {path})")
+    return 0
+
+
+def _json_safe(value: Any) -> Any:
+    """NaN and infinity as null, tuples as lists: summary.json stays strict JSON."""
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
