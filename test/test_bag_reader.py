@@ -124,9 +124,8 @@ def write_run_bag(path: Path) -> None:
     from nav_msgs.msg import Odometry
     from nav_msgs.msg import Path as PathMsg
     from rclpy.serialization import serialize_message
-    from sensor_msgs.msg import JointState
-
     from rebar_msgs_py.msg import Bar, RebarGrid, WholeBodyTrajectory
+    from sensor_msgs.msg import JointState
 
     knots = 11
     times = [0.1 * k for k in range(knots)]

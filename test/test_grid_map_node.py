@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import pytest
-from visualization_msgs.msg import Marker, MarkerArray
-
 from rebar_msgs_py.msg import RebarGrid
 from rebar_msgs_py.srv import LoadGrid
+from visualization_msgs.msg import Marker, MarkerArray
+
 from rebar_planner.core.grid import load_grid
 from rebar_planner.nodes.conversions import grid_from_msg
 from rebar_planner.nodes.qos import LATCHED

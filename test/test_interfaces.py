@@ -8,13 +8,13 @@ import sys
 from pathlib import Path
 
 import pytest
+import rebar_msgs_py.action
+import rebar_msgs_py.msg
+import rebar_msgs_py.srv
 from rclpy.action import ActionClient
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 
-import rebar_msgs_py.action
-import rebar_msgs_py.msg
-import rebar_msgs_py.srv
 from test.support.fill import differences, fill
 
 ECHO = Path(__file__).parent / "support" / "echo_node.py"

@@ -298,10 +298,10 @@ def test_project_message_types_are_recorded_with_their_definitions(
 ) -> None:
     import random
 
+    import rebar_msgs_py.msg as project
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from rosbags.typesys import get_types_from_msg
 
-    import rebar_msgs_py.msg as project
     from rebar_planner.nodes.qos import LATCHED
     from test.support.fill import fill
 

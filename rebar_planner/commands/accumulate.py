@@ -77,7 +77,8 @@ def run(args: argparse.Namespace) -> int:
         raise CommandError(str(exc)) from None
     finally:
         bar.close()
-    save_trial_figures(previous + records, out, title=f"{grid.name}: {'with' if not args.no_torso_path else 'without'} torso path")
+    guidance = "without" if args.no_torso_path else "with"
+    save_trial_figures(previous + records, out, title=f"{grid.name}: {guidance} torso path")
     summary.update(grid=grid.name, use_torso_path=not args.no_torso_path, trials_this_session=len(records),
                    experience=str(db))
     (out / "summary.json").write_text(json.dumps(summary, indent=2))

@@ -6,13 +6,13 @@ import math
 
 import numpy as np
 from geometry_msgs.msg import Point, Pose2D, Vector3
-
 from rebar_msgs_py.msg import Bar as BarMsg
 from rebar_msgs_py.msg import ContactMode, ContactPlan
 from rebar_msgs_py.msg import Foothold as FootholdMsg
 from rebar_msgs_py.msg import Obstacle as ObstacleMsg
 from rebar_msgs_py.msg import RebarGrid as RebarGridMsg
 from rebar_msgs_py.msg import WholeBodyTrajectory as WholeBodyTrajectoryMsg
+
 from rebar_planner.core import grid as core_grid
 from rebar_planner.core.modes import Foothold, Lead, Mode, ModeFamily
 from rebar_planner.core.trajectory import WholeBodyTrajectory

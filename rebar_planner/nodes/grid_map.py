@@ -11,10 +11,10 @@ from __future__ import annotations
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from visualization_msgs.msg import MarkerArray
-
 from rebar_msgs_py.msg import RebarGrid as RebarGridMsg
 from rebar_msgs_py.srv import LoadGrid
+from visualization_msgs.msg import MarkerArray
+
 from rebar_planner.core.grid import GridError, RebarGrid, load_grid
 from rebar_planner.nodes.conversions import grid_to_msg
 from rebar_planner.nodes.markers import grid_markers

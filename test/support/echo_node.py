@@ -11,15 +11,14 @@ import sys
 import time
 
 import rclpy
+import rebar_msgs_py.action
+import rebar_msgs_py.msg
+import rebar_msgs_py.srv
 from rclpy.action import ActionServer
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
-
-import rebar_msgs_py.action
-import rebar_msgs_py.msg
-import rebar_msgs_py.srv
 
 sys.path.insert(0, __file__.rsplit("/support/", 1)[0])
 from support.fill import fill
