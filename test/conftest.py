@@ -37,3 +37,14 @@ def ros_domain():
 def grid_file():
     """Path of a shipped scenario: grid_file('case1')."""
     return lambda name: GRIDS / f"{name}.yaml"
+
+
+@pytest.fixture(scope="session")
+def robot_and_reach(tmp_path_factory):
+    """The Go1 model and its fitted reachability regions, fitted once per test session."""
+    from rebar_planner.core.reachability import ReachabilityParameters, load_or_fit_reachability
+    from rebar_planner.core.robot import RobotModel
+
+    robot = RobotModel.from_yaml()
+    cache = tmp_path_factory.mktemp("reachability")
+    return robot, load_or_fit_reachability(robot, ReachabilityParameters(), cache)

@@ -16,17 +16,8 @@ from rebar_planner.core.mode_graph import (
     to_base_frame,
 )
 from rebar_planner.core.modes import LEGS
-from rebar_planner.core.reachability import ReachabilityParameters, load_or_fit_reachability
-from rebar_planner.core.robot import RobotModel
 
 GRIDS = __import__("pathlib").Path(__file__).resolve().parents[1] / "config" / "grids"
-
-
-@pytest.fixture(scope="module")
-def robot_and_reach(request):
-    robot = RobotModel.from_yaml()
-    cache = request.config.cache.mkdir("rebar_reachability")
-    return robot, load_or_fit_reachability(robot, ReachabilityParameters(), cache)
 
 
 @pytest.fixture(scope="module")

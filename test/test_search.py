@@ -14,8 +14,6 @@ from hypothesis import strategies as st
 
 from rebar_planner.core.grid import load_grid, parse_grid
 from rebar_planner.core.mode_graph import ModeGraph, ModeGraphParameters
-from rebar_planner.core.reachability import ReachabilityParameters, load_or_fit_reachability
-from rebar_planner.core.robot import RobotModel
 from rebar_planner.core.search import (
     GoalUnreachable,
     SearchBudgetExceeded,
@@ -30,13 +28,6 @@ from rebar_planner.core.torso import plan_torso_path
 
 GRIDS = Path(__file__).resolve().parents[1] / "config" / "grids"
 EXACT = SearchParameters(heuristic_weight=1.0)
-
-
-@pytest.fixture(scope="module")
-def robot_and_reach(request):
-    robot = RobotModel.from_yaml()
-    cache = request.config.cache.mkdir("rebar_reachability")
-    return robot, load_or_fit_reachability(robot, ReachabilityParameters(), cache)
 
 
 def small_grid(spacing_x: float, length_x: float, spacing_y: float, start_x: float, goal_x: float):
