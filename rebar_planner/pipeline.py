@@ -46,10 +46,9 @@ def start_planning_stack(harness: Harness, options: StackOptions) -> None:
                                                 timeout_s=options.start_timeout_s)),
     ]
     for i in range(options.servers):
-        params = {"solver": options.solver} if options.solver else {}
+        params = {"service_name": to_server_service(i), **({"solver": options.solver} if options.solver else {})}
         steps.append((f"to_server_{i}", lambda i=i, params=params: harness.start(
             "to_server", name=f"to_server_{i}", parameters=params,
-            remappings={"solve_transition": to_server_service(i)},
             ready_service=to_server_service(i), timeout_s=options.start_timeout_s)))
     steps.append(("contact_planner", lambda: harness.start(
         "contact_planner", parameters={"experience_db": str(options.experience_db),
@@ -65,10 +64,11 @@ def start_planning_stack(harness: Harness, options: StackOptions) -> None:
 
 def accumulate(harness: Harness, trials: int, seed: int, use_torso_path: bool,
                on_report: Callable[[dict], None], timeout_s: float = 3600.0,
-               stop_when: Callable[[list[dict]], bool] | None = None) -> dict:
+               stop_when: Callable[[list[dict]], bool] | None = None, cancel_grace_s: float = 180.0) -> dict:
     """Run the AccumulateExperience action; ``on_report`` gets each trial's record as it arrives.
 
-    ``stop_when(records)`` true cancels the goal (the node stops after the current transition).
+    When ``stop_when(records)`` turns true or ``timeout_s`` wall seconds are up, the goal is
+    cancelled: the node stops after its current transition and the trials done so far count.
     """
     from rclpy.action import ActionClient
     from rebar_msgs_py.action import AccumulateExperience
@@ -98,10 +98,17 @@ def accumulate(harness: Harness, trials: int, seed: int, use_torso_path: bool,
                 cancelled = True
             return result.done()
 
-        harness.spin_until(finished, timeout_s, "experience accumulation")
+        out_of_time = False
+        try:
+            harness.spin_until(finished, timeout_s, "experience accumulation")
+        except HarnessError:
+            out_of_time = True
+            handle.cancel_goal_async()
+            harness.spin_until(result.done, cancel_grace_s, "the contact planner to stop after the cancel")
         r = result.result().result
-        return {"success": r.success, "message": r.message, "trials_completed": r.trials_completed,
-                "first_success_trial": None if r.first_success_trial < 0 else r.first_success_trial}
+        return {"success": bool(r.success), "message": r.message, "trials_completed": int(r.trials_completed),
+                "first_success_trial": None if r.first_success_trial < 0 else int(r.first_success_trial),
+                "stopped_by_time_budget": out_of_time, "budget_s": timeout_s}
     finally:
         client.destroy()
 

@@ -12,8 +12,10 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
 import shutil
 import time
+import traceback
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -42,12 +44,13 @@ def register(subparsers) -> None:
 class _Run:
     """The stages of one demo run, each timed and recorded; a failed stage does not raise."""
 
-    def __init__(self, budget_s: float) -> None:
+    def __init__(self, budget_s: float, traceback_file: Path) -> None:
         from rebar_planner.report import Stage
 
         self.stages: list[Stage] = []
         self._stage = Stage
         self.deadline = time.monotonic() + budget_s
+        self.traceback_file = traceback_file
 
     def left_s(self) -> float:
         return self.deadline - time.monotonic()
@@ -65,11 +68,28 @@ class _Run:
             detail, status = work() or "", "ok"
         except expected as exc:
             detail, status = (str(exc).strip().splitlines() or [type(exc).__name__])[0], "failed"
+            detail += _node_log_hint(self.traceback_file.parent, detail)
+        except Exception as exc:  # a bug: still report what the run has, keep the traceback for the developer
+            self.traceback_file.parent.mkdir(parents=True, exist_ok=True)
+            with self.traceback_file.open("a") as f:
+                f.write(f"stage {name}:\n{traceback.format_exc()}\n")
+            first = (str(exc).strip().splitlines() or [""])[0]
+            detail, status = f"unexpected {type(exc).__name__}: {first} (traceback in {self.traceback_file})", "failed"
         self.stages.append(self._stage(name, status, detail, time.monotonic() - started))
         return status == "ok"
 
     def fail(self, name: str, reason: str) -> None:
         self.stages.append(self._stage(name, "failed", reason))
+
+
+def _node_log_hint(log_dir: Path, detail: str) -> str:
+    """For "<node> did not start: ...": the last line of that node's log (usually the exception), else ""."""
+    match = re.match(r"(\w+) did not start", detail)
+    log = log_dir / f"{match.group(1)}.log" if match else None
+    if log is None or not log.is_file():
+        return ""
+    lines = [line.strip() for line in log.read_text(errors="replace").splitlines() if line.strip()]
+    return f"; its log ends: {lines[-1][:200]}" if lines else ""
 
 
 def _prepare_out(out: Path) -> None:
@@ -109,41 +129,6 @@ def _foothold_points(response) -> list[tuple[str, Any]]:
     return feet
 
 
-def _accumulate_within(harness, trials: int, seed: int, on_report: Callable[[dict], None], budget_s: float,
-                       cancel_grace_s: float = 180.0) -> dict:
-    """The AccumulateExperience action (as pipeline.accumulate), cancelled when ``budget_s`` wall seconds are up:
-    the contact planner stops after its current transition and the trials done so far count."""
-    from rclpy.action import ActionClient
-    from rebar_msgs_py.action import AccumulateExperience
-
-    from rebar_planner.harness import HarnessError
-    from rebar_planner.pipeline import ACCUMULATE_ACTION, PipelineError, trial_record
-
-    client = ActionClient(harness.node, AccumulateExperience, ACCUMULATE_ACTION)
-    try:
-        harness.spin_until(client.server_is_ready, 60.0, f"the {ACCUMULATE_ACTION} action")
-        goal = AccumulateExperience.Goal(trials=trials, seed=seed, use_torso_path=True)
-        sent = client.send_goal_async(goal, feedback_callback=lambda f: on_report(trial_record(f.feedback.report)))
-        harness.spin_until(sent.done, 60.0, "the accumulation goal to be accepted")
-        handle = sent.result()
-        if not handle.accepted:
-            raise PipelineError("contact_planner rejected the accumulation goal (is another job running?)")
-        done = handle.get_result_async()
-        cut = False
-        try:
-            harness.spin_until(done.done, budget_s, "experience accumulation")
-        except HarnessError:
-            cut = True
-            handle.cancel_goal_async()
-            harness.spin_until(done.done, cancel_grace_s, "the contact planner to stop after the cancel")
-        r = done.result().result
-        return {"success": bool(r.success), "message": r.message, "trials_completed": int(r.trials_completed),
-                "first_success_trial": None if r.first_success_trial < 0 else int(r.first_success_trial),
-                "stopped_by_time_budget": cut, "budget_s": budget_s}
-    finally:
-        client.destroy()
-
-
 def _bag_figures(bag_dir: Path, out: Path, figures: dict, summary: dict) -> None:
     """Top view and joint states from what the recorder wrote (as `rebar bag plot` draws them)."""
     from rebar_planner.bag import BagError, BagReader
@@ -153,39 +138,43 @@ def _bag_figures(bag_dir: Path, out: Path, figures: dict, summary: dict) -> None
     try:
         reader = BagReader(bag_dir)
         info = reader.summary()
-        summary["bag"] = {"path": str(bag_dir), "message_count": info["message_count"],
-                          "complete": info["complete"],
-                          "topics": {t["name"]: t["message_count"] for t in info["topics"]}}
-        topics = reader.topics
-        odom = s.odometry(reader, "/odom") if "/odom" in topics else None
-        reference = s.reference_trajectory(reader, "/whole_body_trajectory") \
-            if "/whole_body_trajectory" in topics else None
-        torso = s.path_xy(reader, "/torso_path") if "/torso_path" in topics else None
-        grid = s.grid_geometry(reader, "/rebar_grid") if "/rebar_grid" in topics else None
+    except BagError as exc:
+        summary["bag"] = {"path": str(bag_dir), "error": str(exc)}
+        return
+    counts = {t["name"]: t["message_count"] for t in info["topics"]}
+    summary["bag"] = {"path": str(bag_dir), "message_count": info["message_count"], "complete": info["complete"],
+                      "topics": counts}
+
+    def series(topic: str, read):
+        return read(reader, topic) if counts.get(topic, 0) > 0 else None
+
+    try:
+        odom = series("/odom", s.odometry)
+        reference = series("/whole_body_trajectory", s.reference_trajectory)
+        torso = series("/torso_path", s.path_xy)
+        grid = series("/rebar_grid", s.grid_geometry)
         if odom is not None or reference is not None:
             figures["base_top_view_from_the_bag"] = plot_top_view(out / "base_top_view.png", odom, reference, torso,
                                                                   grid)
-        if "/joint_states" in topics:
-            figures["joint_states_from_the_bag"] = plot_joint_states(out / "joint_states.png",
-                                                                     s.joint_states(reader, "/joint_states"))
+        joints = series("/joint_states", s.joint_states)
+        if joints is not None:
+            figures["joint_states_from_the_bag"] = plot_joint_states(out / "joint_states.png", joints)
         if torso is not None:
-            summary.setdefault("torso_path_xy", torso.tolist())
+            summary["torso_path_xy"] = torso.tolist()
     except BagError as exc:
-        summary["bag"] = {"path": str(bag_dir), "error": str(exc)}
+        summary["bag"]["error"] = str(exc)
 
 
 def run(args: argparse.Namespace) -> int:
-    import numpy as np
     from tqdm import tqdm
 
     from rebar_planner import execution as ex
-    from rebar_planner import report
     from rebar_planner.core.grid import GridError, load_grid
     from rebar_planner.core.robot import RobotModel
-    from rebar_planner.figures import save_top_view, save_trial_figures
     from rebar_planner.harness import Harness, HarnessError
+    from rebar_planner.nodes.conversions import MessageError
     from rebar_planner.paths import grid_path
-    from rebar_planner.pipeline import PipelineError, StackOptions, plan, start_planning_stack
+    from rebar_planner.pipeline import PipelineError, StackOptions, accumulate, plan, start_planning_stack
 
     if args.trials < 1 or args.servers < 1:
         raise CommandError(f"--trials and --servers must be at least 1, got {args.trials} and {args.servers}")
@@ -199,13 +188,12 @@ def run(args: argparse.Namespace) -> int:
     out: Path = args.out
     _prepare_out(out)
     robot = RobotModel.from_yaml()
-    run_ = _Run(args.time_budget_s)
+    run_ = _Run(args.time_budget_s, out / "logs" / "demo_traceback.txt")
     records: list[dict] = []
     summary: dict[str, Any] = {"scenario": args.scenario, "grid_name": grid.name, "grid_file": str(grid_file),
                                "trials_requested": args.trials, "servers": args.servers, "seed": args.seed}
-    figures: dict[str, Path] = {}
     state: dict[str, Any] = {}
-    expected = (PipelineError, HarnessError, ex.ExecutionError)
+    expected = (PipelineError, HarnessError, ex.ExecutionError, MessageError)
     jsonl = out / "trials.jsonl"
     jsonl.write_text("")
 
@@ -220,7 +208,7 @@ def run(args: argparse.Namespace) -> int:
         timeout = run_.left_s() - PLAN_RESERVE_S - EXECUTION_RESERVE_S
         if timeout <= 0:
             raise PipelineError(f"no time left for accumulation ({run_.left_s():.0f} s of the budget remain)")
-        result = _accumulate_within(harness, args.trials, args.seed, on_report, timeout)
+        result = accumulate(harness, args.trials, args.seed, True, on_report, timeout_s=timeout)
         summary["accumulation_result"] = result
         cut = f"stopped by the time budget ({timeout:.0f} s) after {len(records)} of {args.trials} trials; " \
             if result["stopped_by_time_budget"] else ""
@@ -254,13 +242,13 @@ def run(args: argparse.Namespace) -> int:
             raise ex.ExecutionError(f"the controller did not track the plan to its end: {result.message}")
         return result.message
 
+    def start_recorder() -> str:
+        state["recorder"] = ex.start_recorder(harness, out / "bag")
+        return f"recording into {out / 'bag'}"
+
     bar = tqdm(total=args.trials, desc=f"accumulating experience on {grid.name}", unit="trial")
     try:
         with Harness(log_dir=out / "logs", env={"PYTHONPATH": str(ex.package_source_root())}) as harness:
-            def start_recorder() -> str:
-                state["recorder"] = ex.start_recorder(harness, out / "bag")
-                return f"recording into {out / 'bag'}"
-
             run_.stage("recorder", start_recorder, expected)
             options = StackOptions(grid_file, out / "experience.sqlite", servers=args.servers)
             run_.stage("planning stack", lambda: start_planning_stack(harness, options), expected)
@@ -279,13 +267,33 @@ def run(args: argparse.Namespace) -> int:
                 code = ex.stop_node(harness, state["recorder"])
                 if code != 0:
                     run_.fail("recording", f"the recorder exited with code {code} (log in {out / 'logs'})")
+    except HarnessError as exc:  # no free ROS domain: nothing could start
+        run_.fail("harness", str(exc).splitlines()[0])
     finally:
         bar.close()
 
+    summary["stages"] = [s.to_dict() for s in run_.stages]
+    summary["wall_time_s"] = args.time_budget_s - run_.left_s()
+    path = finish(out, grid, summary, records, state)
+    print(f"report: {path}")
+    if summary.get("failure"):
+        raise CommandError(f"{summary['failure']} (report in {path})")
+    return 0
+
+
+def finish(out: Path, grid, summary: dict, records: list[dict], state: dict) -> Path:
+    """Figures, summary.json and report.md from what the run produced (``state``: plan response, execution
+    result, whether a bag was recorded into ``out/bag``); ``summary["stages"]`` must be set. Returns the report."""
+    import numpy as np
+
+    from rebar_planner import report
+    from rebar_planner.figures import save_top_view, save_trial_figures
+
+    figures: dict[str, Path] = {}
     summary["accumulation"] = report.accumulation_numbers(records)
     for path in save_trial_figures(records, out, title=f"{grid.name}: experience accumulation"):
         figures["trials"] = path
-    if "recorder" in state:
+    if state.get("recorder") is not None:
         _bag_figures(out / "bag", out, figures, summary)
     torso = summary.pop("torso_path_xy", None)
     torso_xy = np.asarray(torso) if torso else None
@@ -304,15 +312,11 @@ def run(args: argparse.Namespace) -> int:
         figures["tracking"] = plot_tracking(out / "tracking.png", m.time_s, m.base_position,
                                             m.reference_base_position, m.foot_positions, m.reference_foot_positions,
                                             execution.tracking)
-    summary["stages"] = [s.to_dict() for s in run_.stages]
+    stages = [report.Stage(**s) for s in summary["stages"]]
     summary["figures"] = {name: str(path) for name, path in figures.items()}
-    summary["failure"] = report.failure_line(run_.stages)
+    summary["failure"] = report.failure_line(stages)
     (out / "summary.json").write_text(json.dumps(_json_safe(summary), indent=2) + "\n")
-    path = report.write_report(out, summary, figures)
-    print(f"report: {path}")
-    if summary["failure"]:
-        raise CommandError(f"{summary['failure']} (report in {path})")
-    return 0
+    return report.write_report(out, summary, figures)
 
 
 def _json_safe(value: Any) -> Any:

@@ -1,0 +1,397 @@
+"""Execution in the simulator, harness side: what `rebar demo` runs after planning (DESIGN sections 1 and 6).
+
+Starts the MuJoCo ``sim`` node (lockstep) and the ``controller`` node (sim time) for a grid,
+resets the robot to the grid's start, stands it up, sends the planned WholeBodyTrajectory
+through the controller's ``execute_trajectory`` action, follows its feedback, stops the
+controller, and turns the measured ``/odom`` and ``/joint_states`` into the tracking numbers
+of core/tracking.py (base RMS, landing errors; paper Fig. 8c). The recorder node is started
+here too, so that one bag holds the whole run.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from rebar_planner.core.grid import RebarGrid
+from rebar_planner.core.modes import LEGS
+from rebar_planner.core.robot import RobotModel
+from rebar_planner.core.tracking import TrackingReport, tracking_report
+from rebar_planner.core.trajectory import WholeBodyTrajectory
+from rebar_planner.harness import Harness, HarnessError, NodeProcess, find_executable, parameter_argument
+
+SIM_RESET_SERVICE = "/sim/reset"
+STAND_SERVICE = "/stand"
+STOP_SERVICE = "/stop"
+EXECUTE_ACTION = "/execute_trajectory"
+
+
+class ExecutionError(RuntimeError):
+    """A part of the execution failed; the message names the part and the reason."""
+
+
+@dataclass(frozen=True)
+class ExecutionParameters:
+    """How the run in the simulator is staged and judged (times in sim seconds unless named wall)."""
+
+    stand_settle_s: float = 2.0  # stand-up before the trajectory starts (the controller's stand-up and settle)
+    reset_settle_s: float = 0.05  # sim time after the reset before standing
+    contact_tolerance_m: float = 0.005  # a foot closer than this to a bar's surface (or the floor) is in contact
+    start_timeout_wall_s: float = 90.0  # per node start
+    service_timeout_wall_s: float = 30.0
+    sim_time_factor_wall: float = 40.0  # wall seconds allowed per sim second before the run is given up
+    min_run_timeout_wall_s: float = 60.0
+    max_run_timeout_wall_s: float = math.inf  # a caller's own time budget
+
+    def wall_timeout_s(self, sim_duration_s: float) -> float:
+        """Wall seconds to wait for ``sim_duration_s`` of simulated time."""
+        return min(max(self.min_run_timeout_wall_s, self.sim_time_factor_wall * sim_duration_s),
+                   self.max_run_timeout_wall_s)
+
+
+@dataclass
+class MeasuredRun:
+    """The robot as measured during the trajectory, on the reference's time axis (s from its start)."""
+
+    time_s: np.ndarray  # (K,)
+    base_position: np.ndarray  # (K, 3) m
+    base_quat: np.ndarray  # (K, 4) xyzw
+    foot_positions: np.ndarray  # (K, 4, 3) m
+    measured_contact: np.ndarray  # (K, 4) bool
+    reference_base_position: np.ndarray  # (K, 3)
+    reference_base_quat: np.ndarray  # (K, 4)
+    reference_foot_positions: np.ndarray  # (K, 4, 3)
+    planned_contact: np.ndarray  # (K, 4) bool
+
+
+@dataclass
+class ExecutionResult:
+    """What the controller said and what was measured."""
+
+    success: bool
+    message: str
+    base_position_rms_m: float | None = None  # the controller's own figure (action result)
+    feedback: list[tuple[float, float]] = field(default_factory=list)  # (time_from_start s, base error m)
+    start_foot_offset_m: float | None = None  # largest distance of a standing foot from the plan's first knot
+    tracking: TrackingReport | None = None
+    measured: MeasuredRun | None = None
+    wall_time_s: float = 0.0
+    trajectory_duration_s: float = 0.0
+
+    def to_dict(self) -> dict:
+        return {
+            "success": self.success, "message": self.message, "base_position_rms_m": self.base_position_rms_m,
+            "start_foot_offset_m": self.start_foot_offset_m, "wall_time_s": self.wall_time_s,
+            "trajectory_duration_s": self.trajectory_duration_s, "feedback_messages": len(self.feedback),
+            "tracking": self.tracking.to_dict() if self.tracking is not None else None,
+        }
+
+
+# ----------------------------------------------------------------------------- starting nodes
+
+def package_source_root() -> Path:
+    """The directory that holds the imported ``rebar_planner`` package (for ``python -m`` children)."""
+    import rebar_planner
+
+    return Path(rebar_planner.__file__).resolve().parents[1]
+
+
+def start_node(harness: Harness, executable: str, parameters: dict | None = None, params_file: Path | None = None,
+               ready_service: str | None = None, ready_topic: str | None = None,
+               timeout_s: float = 60.0) -> NodeProcess:
+    """Start a node executable as ``ros2 run`` would; the source module (``python -m``) until setup.sh installs it."""
+    try:
+        find_executable(executable)
+    except HarnessError:
+        command = [sys.executable, "-m", f"rebar_planner.nodes.{executable}", "--ros-args", "-r",
+                   f"__node:={executable}"]
+        if params_file is not None:
+            command += ["--params-file", str(params_file)]
+        for key, value in (parameters or {}).items():
+            command += ["-p", parameter_argument(key, value)]
+        return harness.start_command(command, executable, ready_service, ready_topic, timeout_s)
+    return harness.start(executable, parameters=parameters, params_file=params_file, ready_service=ready_service,
+                         ready_topic=ready_topic, timeout_s=timeout_s)
+
+
+def start_recorder(harness: Harness, bag_dir: Path, timeout_s: float = 60.0) -> NodeProcess:
+    """The recorder node writing every project topic (config/params/recorder.yaml) into the new rosbag2 ``bag_dir``."""
+    from rebar_planner.paths import config_path
+
+    params = config_path("params", "recorder.yaml")
+    return start_node(harness, "recorder", {"bag_path": str(bag_dir), "flush_period_s": 0.5},
+                      params_file=params if params.is_file() else None, ready_service="/recorder/get_parameters",
+                      timeout_s=timeout_s)
+
+
+def stop_node(harness: Harness, node: NodeProcess) -> int:
+    """SIGINT first (the recorder closes its bag on it), as the harness does."""
+    return harness.stop(node)
+
+
+def start_execution_nodes(harness: Harness, grid_file: Path | None = None,
+                          params: ExecutionParameters | None = None) -> None:
+    """grid_map (when ``grid_file`` is given), sim in lockstep and controller on sim time; raise naming the one
+    that did not come up."""
+    p = params or ExecutionParameters()
+    steps: list[tuple[str, Callable[[], object]]] = []
+    if grid_file is not None:
+        steps.append(("grid_map", lambda: start_node(harness, "grid_map", {"grid_file": str(grid_file)},
+                                                     ready_service="/grid_map/load_grid",
+                                                     timeout_s=p.start_timeout_wall_s)))
+    steps.append(("sim", lambda: start_node(harness, "sim", {"lockstep": True}, ready_service=SIM_RESET_SERVICE,
+                                            timeout_s=p.start_timeout_wall_s)))
+    steps.append(("controller", lambda: start_node(harness, "controller", {"use_sim_time": True},
+                                                   ready_service=STAND_SERVICE, timeout_s=p.start_timeout_wall_s)))
+    for name, start in steps:
+        try:
+            start()
+        except HarnessError as exc:
+            raise ExecutionError(f"{name} did not start: {str(exc).splitlines()[0]} (log in {harness.log_dir})") \
+                from None
+
+
+# ----------------------------------------------------------------------------- measuring
+
+class _StateLog:
+    """Every /odom and /joint_states message of the run, keyed by their (shared) sim stamp."""
+
+    def __init__(self, harness: Harness) -> None:
+        from nav_msgs.msg import Odometry
+        from sensor_msgs.msg import JointState
+
+        from rebar_planner.nodes.qos import SENSOR
+
+        self.odom: dict[int, tuple] = {}
+        self.joints: dict[int, tuple] = {}
+        self.latest_s = -np.inf
+        self._subs = [harness.node.create_subscription(Odometry, "/odom", self._on_odom, SENSOR),
+                      harness.node.create_subscription(JointState, "/joint_states", self._on_joints, SENSOR)]
+        self._harness = harness
+
+    @staticmethod
+    def _ns(stamp) -> int:
+        return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+    def _on_odom(self, msg) -> None:
+        p, o = msg.pose.pose.position, msg.pose.pose.orientation
+        self.odom[self._ns(msg.header.stamp)] = (p.x, p.y, p.z, o.x, o.y, o.z, o.w)
+        self.latest_s = self._ns(msg.header.stamp) * 1e-9  # the newest, not the largest: a reset restarts at 0
+
+    def clear(self) -> None:
+        self.odom.clear()
+        self.joints.clear()
+        self.latest_s = -np.inf
+
+    def _on_joints(self, msg) -> None:
+        self.joints[self._ns(msg.header.stamp)] = (list(msg.name), tuple(msg.position))
+
+    def configurations(self, joint_names: list[str]) -> tuple[np.ndarray, np.ndarray]:
+        """Sim times (K,) s and pinocchio configurations (K, nq) where both messages of a stamp arrived."""
+        stamps = sorted(set(self.odom) & set(self.joints))
+        qs = []
+        for s in stamps:
+            names, position = self.joints[s]
+            order = [names.index(n) for n in joint_names]
+            qs.append(np.concatenate([self.odom[s], np.asarray(position)[order]]))
+        return np.asarray(stamps, dtype=float) * 1e-9, np.asarray(qs, dtype=float).reshape(len(stamps), -1)
+
+    def close(self) -> None:
+        for sub in self._subs:
+            self._harness.node.destroy_subscription(sub)
+
+
+def measured_contacts(grid: RebarGrid, feet: np.ndarray, foot_radius_m: float, tolerance_m: float) -> np.ndarray:
+    """(K, 4) bool: a foot centre within ``tolerance_m`` of touching a bar (cylinder) or the floor (z = 0)."""
+    starts = np.array([b.start for b in grid.bars])
+    ends = np.array([b.end for b in grid.bars])
+    radii = np.array([0.5 * b.diameter_m for b in grid.bars])
+    axis = ends - starts
+    points = feet.reshape(-1, 3)
+    rel = points[:, None, :] - starts[None, :, :]
+    chi = np.clip(np.einsum("pbk,bk->pb", rel, axis) / np.einsum("bk,bk->b", axis, axis), 0.0, 1.0)
+    gap = np.linalg.norm(rel - chi[..., None] * axis[None], axis=-1) - radii[None, :] - foot_radius_m
+    on_bar = gap.min(axis=1) <= tolerance_m
+    on_floor = points[:, 2] - foot_radius_m <= tolerance_m
+    return (on_bar | on_floor).reshape(feet.shape[:-1])
+
+
+def _interpolate(t: np.ndarray, knots_t: np.ndarray, values: np.ndarray) -> np.ndarray:
+    flat = values.reshape(len(knots_t), -1)
+    out = np.column_stack([np.interp(t, knots_t, flat[:, i]) for i in range(flat.shape[1])])
+    return out.reshape((len(t), *values.shape[1:]))
+
+
+def measured_run(trajectory: WholeBodyTrajectory, robot: RobotModel, grid: RebarGrid, sim_times_s: np.ndarray,
+                 configurations: np.ndarray, start_s: float, tolerance_m: float) -> MeasuredRun:
+    """The samples taken while the reference ran (``start_s`` = sim time of its first knot) against it."""
+    knots_t = trajectory.time_s - trajectory.time_s[0]
+    t = sim_times_s - start_s
+    inside = (t >= 0.0) & (t <= knots_t[-1])
+    t, qs = t[inside], configurations[inside]
+    if len(t) == 0:
+        raise ExecutionError("no robot state was received while the trajectory ran")
+    feet = np.array([robot.foot_positions(q) for q in qs]).reshape(len(t), 4, 3)
+    ref_quat = _interpolate(t, knots_t, trajectory.base_pose[:, 3:7])
+    ref_quat /= np.linalg.norm(ref_quat, axis=1, keepdims=True)
+    last_knot = np.clip(np.searchsorted(knots_t, t, side="right") - 1, 0, len(knots_t) - 1)
+    return MeasuredRun(
+        time_s=t, base_position=qs[:, 0:3], base_quat=qs[:, 3:7], foot_positions=feet,
+        measured_contact=measured_contacts(grid, feet, robot.config.foot_radius_m, tolerance_m),
+        reference_base_position=_interpolate(t, knots_t, trajectory.base_pose[:, 0:3]),
+        reference_base_quat=ref_quat,
+        reference_foot_positions=_interpolate(t, knots_t, trajectory.foot_positions),
+        planned_contact=np.asarray(trajectory.contact, dtype=bool)[last_knot])
+
+
+def landing_bar(grid: RebarGrid, planned_foot: np.ndarray, foot_radius_m: float) -> int:
+    """The bar a planned foot centre rests on: the one whose axis lies bar radius + foot radius from it.
+
+    The bar nearest to the foot centre is not always it: where two layers cross, the foot resting on the lower
+    bar is closer to the upper bar's axis.
+    """
+    gaps = [abs(bar.distance_to(planned_foot) - 0.5 * bar.diameter_m - foot_radius_m) for bar in grid.bars]
+    return grid.bars[int(np.argmin(gaps))].id
+
+
+def _lateral_error_m(grid: RebarGrid, bar_id: int, foot: np.ndarray) -> float:
+    bar = grid.bar(bar_id)
+    d = bar.direction[:2] / np.linalg.norm(bar.direction[:2])
+    rel = np.asarray(foot[:2]) - bar.start[:2]
+    return float(abs(rel[0] * d[1] - rel[1] * d[0]))
+
+
+def report_of(run: MeasuredRun, grid: RebarGrid, foot_radius_m: float) -> TrackingReport:
+    """core.tracking's report, each landing judged against the bar its planned foothold rests on."""
+    report = tracking_report(run.time_s, run.base_position, run.base_quat, run.reference_base_position,
+                             run.reference_base_quat, run.foot_positions, run.reference_foot_positions,
+                             run.planned_contact, run.measured_contact, grid)
+    landings = []
+    for landing in report.landings:
+        leg = LEGS.index(landing.leg)
+        planned = run.reference_foot_positions[int(np.argmin(np.abs(run.time_s - landing.planned_time_s))), leg]
+        touchdown = run.foot_positions[int(np.argmin(np.abs(run.time_s - landing.touchdown_time_s))), leg]
+        bar_id = landing_bar(grid, planned, foot_radius_m)
+        landings.append(replace(landing, bar_id=bar_id, lateral_error_m=_lateral_error_m(grid, bar_id, touchdown)))
+    return replace(report, landings=tuple(landings))
+
+
+# ----------------------------------------------------------------------------- the run
+
+def _trigger(harness: Harness, service: str, timeout_s: float) -> str:
+    from std_srvs.srv import Trigger
+
+    try:
+        response = harness.call(Trigger, service, Trigger.Request(), timeout_s=timeout_s)
+    except HarnessError as exc:
+        raise ExecutionError(f"{service}: {exc}") from None
+    if not response.success:
+        raise ExecutionError(f"{service} refused: {response.message}")
+    return response.message
+
+
+def _reset_sim(harness: Harness, timeout_s: float) -> str:
+    """``/sim/reset``, retried while the sim is up but has not got the latched grid yet."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            return _trigger(harness, SIM_RESET_SERVICE, timeout_s)
+        except ExecutionError as exc:
+            if "refused" not in str(exc) or time.monotonic() > deadline:
+                raise
+            retry_at = time.monotonic() + 0.2
+            harness.spin_until(lambda at=retry_at: time.monotonic() > at, 5.0, "a retry of the sim reset")
+
+
+def _wait_sim_time(harness: Harness, log: _StateLog, time_s: float, timeout_s: float, what: str) -> None:
+    try:
+        harness.spin_until(lambda: log.latest_s >= time_s, timeout_s, f"sim time {time_s:.2f} s ({what})")
+    except HarnessError as exc:
+        raise ExecutionError(f"{exc}; is the sim stepping? (logs in {harness.log_dir})") from None
+
+
+def execute_trajectory(harness: Harness, trajectory: WholeBodyTrajectory, grid: RebarGrid, robot: RobotModel,
+                       params: ExecutionParameters | None = None,
+                       on_feedback: Callable[[float, float], None] | None = None) -> ExecutionResult:
+    """Reset, stand, track ``trajectory`` to its end, stop; the sim and controller nodes must be up.
+
+    Failures of the controller (rejected goal, safe stop, timeout) come back as an unsuccessful result with
+    the reason and whatever was measured; a node that does not answer at all raises ExecutionError.
+    """
+    from rclpy.action import ActionClient
+    from rebar_msgs_py.action import ExecuteTrajectory
+
+    from rebar_planner.nodes.conversions import trajectory_to_msg
+
+    p = params or ExecutionParameters()
+    wall_start = time.monotonic()
+    duration = trajectory.duration_s
+    result = ExecutionResult(False, "not started", trajectory_duration_s=duration)
+    log = _StateLog(harness)
+    client = ActionClient(harness.node, ExecuteTrajectory, EXECUTE_ACTION)
+    try:
+        _reset_sim(harness, p.service_timeout_wall_s)
+        log.clear()
+        _wait_sim_time(harness, log, p.reset_settle_s, p.service_timeout_wall_s, "after the reset")
+        _trigger(harness, STAND_SERVICE, p.service_timeout_wall_s)
+        _wait_sim_time(harness, log, p.reset_settle_s + p.stand_settle_s, p.wall_timeout_s(p.stand_settle_s),
+                       "standing up")
+        times, qs = log.configurations(robot.joint_names)
+        if len(qs):
+            result.start_foot_offset_m = float(np.max(np.linalg.norm(
+                robot.foot_positions(qs[-1]) - trajectory.foot_positions[0], axis=1)))
+
+        try:
+            harness.spin_until(client.server_is_ready, p.service_timeout_wall_s, f"the {EXECUTE_ACTION} action")
+        except HarnessError as exc:
+            raise ExecutionError(str(exc)) from None
+        latest_at: list[tuple[float, float]] = []  # (time_from_start, newest sim stamp seen) per feedback
+
+        def feedback(message) -> None:
+            f = message.feedback
+            result.feedback.append((float(f.time_from_start), float(f.base_position_error)))
+            latest_at.append((float(f.time_from_start), log.latest_s))
+            if on_feedback is not None:
+                on_feedback(float(f.time_from_start), float(f.base_position_error))
+
+        sent_at_s = log.latest_s
+        sent = client.send_goal_async(ExecuteTrajectory.Goal(trajectory=trajectory_to_msg(trajectory, grid.frame_id)),
+                                      feedback_callback=feedback)
+        harness.spin_until(sent.done, p.service_timeout_wall_s, "the controller to answer the trajectory goal")
+        handle = sent.result()
+        if not handle.accepted:
+            result.message = "the controller rejected the trajectory (see its log)"
+            return result
+        done = handle.get_result_async()
+        run_timeout = p.wall_timeout_s(duration)
+        try:
+            harness.spin_until(done.done, run_timeout, "the trajectory to be tracked to its end")
+        except HarnessError:
+            cancel = handle.cancel_goal_async()
+            harness.spin_until(cancel.done, p.service_timeout_wall_s, "the cancel to be answered")
+            result.message = f"gave up after {run_timeout:.0f} s wall at sim time {log.latest_s:.2f} s"
+        else:
+            r = done.result().result
+            result.success, result.message, result.base_position_rms_m = bool(r.success), r.message, \
+                float(r.base_position_rms)
+        _trigger(harness, STOP_SERVICE, p.service_timeout_wall_s)
+        # The controller starts the reference at the last state it had: the newest stamp when a feedback
+        # arrived, less its time_from_start, bounds that instant from above by at most a control period or two.
+        start_s = min((seen - tff for tff, seen in latest_at), default=sent_at_s)
+        times, qs = log.configurations(robot.joint_names)
+        try:
+            result.measured = measured_run(trajectory, robot, grid, times, qs, start_s, p.contact_tolerance_m)
+            result.tracking = report_of(result.measured, grid, robot.config.foot_radius_m)
+        except (ExecutionError, ValueError) as exc:
+            result.message += f"; no tracking numbers: {exc}"
+        return result
+    finally:
+        result.wall_time_s = time.monotonic() - wall_start
+        client.destroy()
+        log.close()
