@@ -15,6 +15,7 @@ ENTRY_POINTS = [
     "contact_planner = rebar_planner.nodes.contact_planner:main",
     "sim = rebar_planner.nodes.sim:main",
     "controller = rebar_planner.nodes.controller:main",
+    "to_server = rebar_planner.nodes.to_server:main",
     "rebar = rebar_planner.cli:main",
 ]
 

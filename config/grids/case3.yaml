@@ -15,5 +15,5 @@ obstacles:
   - {id: 3, center: [0.55, 0.35, 0.03], size: [0.08, 0.06, 0.06], yaw: 0.5}   # debris
   - {id: 4, center: [0.75, 0.25, 0.025], size: [0.06, 0.08, 0.05], yaw: 1.1}  # debris
   - {id: 5, center: [0.95, 0.40, 0.03], size: [0.07, 0.07, 0.06], yaw: 0.3}   # debris
-start: {x: 0.35, y: 0.90, yaw: 0.0}
-goal:  {x: 2.05, y: 0.90, yaw: 0.0}
+start: {x: 0.45, y: 0.90, yaw: 0.0}   # feet clear of the cross bars
+goal:  {x: 2.10, y: 0.90, yaw: 0.0}

@@ -1,0 +1,62 @@
+# Controller node (rebar_planner/nodes/controller.py): estimator, 100 Hz MPC, 500 Hz WBC.
+# Defaults live in the core dataclasses (core/control/*.py); this file repeats them for editing.
+/**:
+  ros__parameters:
+    robot_file: ""                # empty: config/robot/go1.yaml
+    use_sim_time: true
+    mpc_period_s: 0.01
+    wbc_period_s: 0.002
+    state_timeout_s: 0.02
+    safe_stop_kp: 0.0
+    safe_stop_kd: 2.0
+    stand_up_s: 1.0
+    fallback_kp: 20.0
+    fallback_kd: 1.0
+    mpc:
+      horizon_steps: 10
+      step_dt_s: 0.02
+      friction: 0.6
+      min_normal_force_n: 1.0
+      max_normal_force_n: 150.0
+      weight_orientation: [50.0, 50.0, 20.0]
+      weight_position: [200.0, 200.0, 300.0]
+      weight_angular_velocity: [1.0, 1.0, 1.0]
+      weight_velocity: [10.0, 10.0, 10.0]
+      weight_force: 0.0001
+      max_iterations: 100
+      eps_abs: 1.0e-06
+    wbc:
+      friction: 0.6
+      min_normal_force_n: 0.0
+      max_normal_force_n: 200.0
+      kp_base_position: 400.0
+      kd_base_position: 40.0
+      kp_base_orientation: 400.0
+      kd_base_orientation: 40.0
+      kp_swing: 900.0
+      kd_swing: 60.0
+      kp_stance: 100.0
+      kd_stance: 20.0
+      stance_pull_limit_m: 0.01
+      kp_posture: 100.0
+      kd_posture: 20.0
+      weight_swing: 100.0
+      weight_base: 1.0
+      weight_force: 0.001
+      weight_posture: 0.001
+      weight_regularisation: 1.0e-06
+      joint_kp_stance: 0.0
+      joint_kd_stance: 1.0
+      joint_kp_swing: 10.0
+      joint_kd_swing: 1.0
+      base_frame: "base"
+      rolling_contact: false
+      max_iterations: 200
+      eps_abs: 1.0e-06
+    estimator:
+      mocap_orientation_gain: 0.05
+      mocap_position_gain: 0.2
+      kinematic_velocity_gain: 0.3
+      mocap_velocity_gain: 0.05
+      max_dt_s: 0.05
+      rolling_contact: false

@@ -1,0 +1,23 @@
+# MuJoCo simulator node (rebar_planner/nodes/sim.py); defaults in core/sim/parameters.py.
+/**:
+  ros__parameters:
+    robot_file: ""                # empty: config/robot/go1.yaml
+    lockstep: true                # advance one control period per JointCommand (its step field)
+    real_time_factor: 1.0         # real-time mode only
+    timestep_s: 0.001
+    control_period_s: 0.002
+    friction: 0.6
+    torsional_friction_m: 0.005
+    rolling_friction_m: 0.02
+    contact_time_constant_s: 0.004
+    impratio: 10.0
+    noslip_iterations: 2
+    floor_gap_m: 0.0
+    seed: 0
+    noise_joint_position_rad: 0.0
+    noise_joint_velocity_rad_s: 0.0
+    noise_gyro_rad_s: 0.0
+    noise_accelerometer_m_s2: 0.0
+    noise_orientation_rad: 0.0
+    noise_mocap_position_m: 0.0
+    noise_mocap_orientation_rad: 0.0

@@ -1,0 +1,167 @@
+"""The locomotion controller: estimator, 100 Hz MPC and 500 Hz WBC around a reference.
+
+Modes: idle (damping), tracking a reference (stand or execute), and a safe stop (zero
+feed-forward, joint damping only) entered on request or when the state goes stale for
+longer than the watchdog timeout. Time is whatever clock the caller uses (sim or wall).
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from rebar_planner.core.control.estimator import EstimatorParameters, StateEstimator
+from rebar_planner.core.control.mpc import CentroidalMpc, CentroidalState, MpcParameters, MpcSolution, _rpy
+from rebar_planner.core.control.reference import CrawlParameters, Reference, stand_reference_from_state
+from rebar_planner.core.control.threads import limit_blas_threads
+from rebar_planner.core.control.wbc import WbcParameters, WbcSolution, WholeBodyController
+from rebar_planner.core.robot import RobotModel
+from rebar_planner.core.sim.simulator import JointCommand, SensorReading
+
+
+class ControllerMode(enum.Enum):
+    IDLE = "idle"
+    TRACKING = "tracking"
+    SAFE_STOP = "safe_stop"
+
+
+@dataclass(frozen=True)
+class ControllerParameters:
+    """Rates, watchdog and safe-stop gains."""
+
+    mpc_period_s: float = 0.01  # 100 Hz
+    wbc_period_s: float = 0.002  # 500 Hz
+    state_timeout_s: float = 0.02  # watchdog: older state triggers the safe stop
+    safe_stop_kp: float = 0.0  # N m/rad toward the last measured joints (0: damping only)
+    safe_stop_kd: float = 2.0  # N m s/rad
+    stand_up_s: float = 1.0
+    fallback_kp: float = 20.0  # N m/rad: joint PD to the reference while the WBC QP is infeasible
+    fallback_kd: float = 1.0  # N m s/rad
+
+
+@dataclass
+class TickResult:
+    """One controller tick: the command and what produced it."""
+
+    command: JointCommand
+    mode: ControllerMode
+    reference_time_s: float
+    base_position_error_m: float
+    wbc: WbcSolution | None = None
+    mpc: MpcSolution | None = None
+
+
+class LocomotionController:
+    """Tracks a Reference with MPC + WBC on estimated state; owns the mode and the watchdog."""
+
+    def __init__(self, robot: RobotModel, params: ControllerParameters | None = None,
+                 mpc_params: MpcParameters | None = None, wbc_params: WbcParameters | None = None,
+                 estimator_params: EstimatorParameters | None = None) -> None:
+        self.robot = robot
+        self.p = params or ControllerParameters()
+        limit_blas_threads(1)
+        self.estimator = StateEstimator(robot, estimator_params)
+        wbc_params = wbc_params or WbcParameters(control_period_s=self.p.wbc_period_s)
+        self.wbc = WholeBodyController(robot, wbc_params)
+        q0 = robot.configuration(np.zeros(3), 0.0)
+        pin.ccrba(robot.model, robot.data, q0, np.zeros(robot.nv))
+        self.mpc = CentroidalMpc(robot.mass_kg, robot.data.Ig.inertia.copy(), mpc_params)
+        self.mode = ControllerMode.IDLE
+        self.reference: Reference | None = None
+        self.reference_start_s = 0.0
+        self.last_state_s: float | None = None
+        self.stop_reason = ""
+        self._q: np.ndarray | None = None
+        self._v: np.ndarray | None = None
+        self._last_mpc_s = -np.inf
+        self._mpc: MpcSolution | None = None
+        self._last_good_effort = np.zeros(robot.nj)
+
+    # ------------------------------------------------------------------ inputs
+    def update_state(self, reading: SensorReading, now_s: float | None = None) -> None:
+        """Fuse a new sensor reading (stamped with ``reading.time_s``)."""
+        stance = self._planned_contact(reading.time_s)
+        self._q, self._v = self.estimator.update(reading, stance)
+        self.last_state_s = reading.time_s if now_s is None else now_s
+
+    def execute(self, reference: Reference, now_s: float) -> None:
+        """Start tracking ``reference`` from its beginning at time ``now_s``."""
+        self.reference = reference
+        self.reference_start_s = now_s
+        self._last_mpc_s = -np.inf
+        self.mode = ControllerMode.TRACKING
+        self.stop_reason = ""
+
+    def stand(self, now_s: float, params: CrawlParameters | None = None) -> None:
+        """Rise (or settle) to the nominal height above the feet where they stand now."""
+        if self._q is None:
+            raise RuntimeError("stand: no state received yet")
+        feet = self.robot.foot_positions(self._q)
+        yaw = float(_rpy(pin.Quaternion(self._q[6], *self._q[3:6]).matrix())[2])
+        p = params or CrawlParameters(stand_up_s=self.p.stand_up_s)
+        self.execute(Reference(stand_reference_from_state(self.robot, self._q[0:3], yaw, feet, p), self.robot), now_s)
+
+    def stop(self, reason: str = "stop requested") -> None:
+        """Safe stop: zero feed-forward, damping only."""
+        self.mode = ControllerMode.SAFE_STOP
+        self.stop_reason = reason
+
+    # ------------------------------------------------------------------ output
+    def reference_time(self, now_s: float) -> float:
+        return now_s - self.reference_start_s
+
+    def finished(self, now_s: float) -> bool:
+        return self.reference is not None and self.reference_time(now_s) >= self.reference.duration_s
+
+    def tick(self, now_s: float) -> TickResult:
+        """The command for ``now_s``: WBC every call, MPC when its period has elapsed."""
+        if self.mode == ControllerMode.TRACKING and self.is_stale(now_s):
+            self.stop(f"state stale: last at {self.last_state_s}, now {now_s:.3f} s")
+        if self.mode != ControllerMode.TRACKING or self.reference is None or self._q is None:
+            return TickResult(self.safe_command(), self.mode, 0.0, float("nan"))
+        t_ref = self.reference_time(now_s)
+        ref = self.reference.sample(t_ref)
+        q, v = self._q, self._v
+        if now_s - self._last_mpc_s >= self.p.mpc_period_s - 1e-9 or self._mpc is None:
+            self._mpc = self.mpc.solve(self._centroidal_state(q, v), self.reference, t_ref)
+            self._last_mpc_s = now_s
+        solution = self.wbc.solve(q, v, ref, self._mpc.forces, ref.contact)
+        command = solution.command
+        if solution.status == "PROXQP_SOLVED":
+            self._last_good_effort = command.effort.copy()
+        else:  # keep the last feasible torques and hold the reference joints until the QP recovers
+            nj = self.robot.nj
+            command = JointCommand(position=ref.joint_positions.copy(), velocity=ref.joint_velocities.copy(),
+                                   effort=self._last_good_effort.copy(), kp=np.full(nj, self.p.fallback_kp),
+                                   kd=np.full(nj, self.p.fallback_kd))
+        error = float(np.linalg.norm(ref.base_position - q[0:3]))
+        return TickResult(command, self.mode, t_ref, error, solution, self._mpc)
+
+    def restart_watchdog(self, now_s: float) -> None:
+        """Count state age from ``now_s``: after work that blocked the caller (building a reference)."""
+        if self.last_state_s is not None:
+            self.last_state_s = max(self.last_state_s, now_s)
+
+    def is_stale(self, now_s: float) -> bool:
+        return self.last_state_s is None or now_s - self.last_state_s > self.p.state_timeout_s + 1e-9
+
+    def safe_command(self) -> JointCommand:
+        nj = self.robot.nj
+        hold = self.estimator.joints.copy()
+        return JointCommand(position=hold, velocity=np.zeros(nj), effort=np.zeros(nj),
+                            kp=np.full(nj, self.p.safe_stop_kp), kd=np.full(nj, self.p.safe_stop_kd))
+
+    def _planned_contact(self, time_s: float) -> np.ndarray:
+        if self.mode == ControllerMode.TRACKING and self.reference is not None:
+            return self.reference.contact_at(self.reference_time(time_s))
+        return np.ones(4, dtype=bool)
+
+    def _centroidal_state(self, q: np.ndarray, v: np.ndarray) -> CentroidalState:
+        model, data = self.robot.model, self.robot.data
+        com = pin.centerOfMass(model, data, q, v).copy()
+        rotation = pin.Quaternion(q[6], q[3], q[4], q[5]).normalized().matrix()
+        return CentroidalState(rpy=_rpy(rotation), com=com, angular_velocity=rotation @ v[3:6],
+                               com_velocity=data.vcom[0].copy())

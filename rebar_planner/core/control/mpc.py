@@ -1,0 +1,183 @@
+"""Convex centroidal MPC over the planned, fixed contact sequence (paper section VI-D, 100 Hz).
+
+A single-rigid-body model linearised about the reference yaw: state
+``x = [rpy, com, omega, com_velocity, g]`` (13), input the four feet's contact forces (12,
+world frame). Swing feet carry zero force, stance feet stay in linearised friction pyramids
+(``|f_x|, |f_y| <= mu f_z``, ``f_min <= f_z <= f_max``). The horizon is condensed into a dense
+QP over the forces and solved with proxsuite, warm-started from the previous solve.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import proxsuite
+
+from rebar_planner.core.control.reference import GRAVITY_M_S2, Reference
+
+NX = 13  # rpy, com, omega, com velocity, gravity
+NF = 12  # four feet x 3 force components
+
+
+@dataclass(frozen=True)
+class MpcParameters:
+    """Horizon, weights and contact limits of the centroidal MPC."""
+
+    horizon_steps: int = 10
+    step_dt_s: float = 0.02
+    friction: float = 0.6
+    min_normal_force_n: float = 1.0
+    max_normal_force_n: float = 150.0
+    weight_orientation: tuple[float, float, float] = (50.0, 50.0, 20.0)
+    weight_position: tuple[float, float, float] = (200.0, 200.0, 300.0)
+    weight_angular_velocity: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    weight_velocity: tuple[float, float, float] = (10.0, 10.0, 10.0)
+    weight_force: float = 1e-4  # on the deviation from the reference forces
+    max_iterations: int = 100
+    eps_abs: float = 1e-6
+
+    def __post_init__(self) -> None:
+        if self.horizon_steps < 1 or self.step_dt_s <= 0.0:
+            raise ValueError(f"MPC horizon must be >= 1 step of positive length, got {self.horizon_steps} x "
+                             f"{self.step_dt_s} s")
+
+
+@dataclass
+class CentroidalState:
+    """The single-rigid-body state the MPC starts from (world frame)."""
+
+    rpy: np.ndarray  # rad
+    com: np.ndarray  # m
+    angular_velocity: np.ndarray  # rad/s, world
+    com_velocity: np.ndarray  # m/s
+
+    def vector(self) -> np.ndarray:
+        return np.concatenate([self.rpy, self.com, self.angular_velocity, self.com_velocity, [-GRAVITY_M_S2]])
+
+
+@dataclass
+class MpcSolution:
+    """First-step forces for the WBC, the whole force plan and the predicted states."""
+
+    forces: np.ndarray  # (4, 3) N, world, first step
+    force_plan: np.ndarray  # (N, 4, 3)
+    predicted_states: np.ndarray  # (N, 13)
+    status: str
+    iterations: int
+    info: dict = field(default_factory=dict)
+
+
+def _rpy(rotation: np.ndarray) -> np.ndarray:
+    """Roll, pitch, yaw (rad) of a rotation matrix (Z-Y-X convention)."""
+    return np.array([np.arctan2(rotation[2, 1], rotation[2, 2]), -np.arcsin(np.clip(rotation[2, 0], -1.0, 1.0)),
+                     np.arctan2(rotation[1, 0], rotation[0, 0])])
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+class CentroidalMpc:
+    """Builds and solves the condensed MPC QP for a robot of mass ``mass_kg`` and body inertia ``inertia``."""
+
+    def __init__(self, mass_kg: float, inertia_body: np.ndarray, params: MpcParameters | None = None) -> None:
+        self.p = params or MpcParameters()
+        self.mass_kg = float(mass_kg)
+        self.inertia_body = np.asarray(inertia_body, dtype=float)
+        n = self.p.horizon_steps
+        self.nu = NF * n
+        self._qp: proxsuite.proxqp.dense.QP | None = None
+        self._structure: tuple[bool, ...] = ()
+        self._warm = False
+        q_diag = np.concatenate([self.p.weight_orientation, self.p.weight_position, self.p.weight_angular_velocity,
+                                 self.p.weight_velocity, [0.0]])
+        self.q_weights = np.tile(q_diag, n)
+        mu = self.p.friction
+        row = np.array([[1.0, 0.0, -mu], [1.0, 0.0, mu], [0.0, 1.0, -mu], [0.0, 1.0, mu], [0.0, 0.0, 1.0]])
+        self._pyramid = row
+        self._pyramids: dict[int, np.ndarray] = {}
+
+    def _qp_for(self, structure: tuple[bool, ...]) -> proxsuite.proxqp.dense.QP:
+        """The QP for this contact pattern over the horizon; a new pattern gets a new (cold) QP."""
+        if self._qp is None or structure != self._structure:
+            n = int(sum(structure))
+            self._qp = proxsuite.proxqp.dense.QP(n, 0, 5 * (n // 3))
+            self._qp.settings.eps_abs = self.p.eps_abs
+            self._qp.settings.max_iter = self.p.max_iterations
+            self._qp.settings.verbose = False
+            self._qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+            self._structure = structure
+            self._warm = False
+        return self._qp
+
+    def solve(self, state: CentroidalState, reference: Reference, time_s: float) -> MpcSolution:
+        """Plan forces over the horizon starting at ``time_s`` (s, reference time)."""
+        p, n, dt = self.p, self.p.horizon_steps, self.p.step_dt_s
+        x0 = state.vector()
+        if not np.all(np.isfinite(x0)):
+            raise ValueError(f"MPC state must be finite, got {x0}")
+        knots = reference.sample_many(time_s + dt * np.arange(n + 1))
+        contacts = knots["contact"][:n]  # (n, 4): stance flags at the start of each step
+        yaw = float(np.mean(knots["rpy"][1:, 2]))
+        rz = np.array([[np.cos(yaw), -np.sin(yaw), 0.0], [np.sin(yaw), np.cos(yaw), 0.0], [0.0, 0.0, 1.0]])
+        inv_inertia = np.linalg.inv(rz @ self.inertia_body @ rz.T)
+        a = np.eye(NX)
+        a[0:3, 6:9] = rz.T * dt
+        a[3:6, 9:12] = np.eye(3) * dt
+        a[11, 12] = dt
+        # b_k: forces at the feet about the CoM (angular) and on the CoM (linear), per step and foot.
+        r = knots["foot_positions"][:n] - knots["com"][:n, None, :]  # (n, 4, 3)
+        skew = np.zeros((n, 4, 3, 3))
+        skew[..., 0, 1], skew[..., 0, 2], skew[..., 1, 2] = -r[..., 2], r[..., 1], -r[..., 0]
+        skew[..., 1, 0], skew[..., 2, 0], skew[..., 2, 1] = r[..., 2], -r[..., 1], r[..., 0]
+        b_steps = np.zeros((n, NX, NF))
+        b_steps[:, 6:9, :] = (np.einsum("ij,nfjk->nifk", inv_inertia, skew) * dt).reshape(n, 3, NF)
+        b_steps[:, 9:12, :] = np.tile(np.eye(3) * dt / self.mass_kg, (1, 4))
+        # Condensed prediction X = aqp x0 + bqp U, built row block by row block.
+        aqp = np.empty((NX * n, NX))
+        bqp = np.zeros((NX * n, self.nu))
+        power = np.eye(NX)
+        for k in range(n):
+            power = a @ power
+            aqp[NX * k:NX * (k + 1)] = power
+            if k:
+                bqp[NX * k:NX * (k + 1), :NF * k] = a @ bqp[NX * (k - 1):NX * k, :NF * k]
+            bqp[NX * k:NX * (k + 1), NF * k:NF * (k + 1)] = b_steps[k]
+        x_ref = np.hstack([knots["rpy"][1:], knots["com"][1:], knots["base_angular_velocity"][1:],
+                           knots["com_velocity"][1:], np.full((n, 1), -GRAVITY_M_S2)])
+        # Keep the reference yaw continuous with the measured yaw.
+        x_ref[:, 2] = x0[2] + np.angle(np.exp(1j * (x_ref[:, 2] - x0[2])))
+        x_ref = x_ref.ravel()
+        u_ref = knots["contact_forces"][:n].reshape(-1)
+        stance = np.repeat(contacts.ravel(), 3)
+        free = np.flatnonzero(stance)  # swing feet carry no force: their variables are dropped
+        bs = bqp[:, free]
+        qb = bs * self.q_weights[:, None]
+        h = bs.T @ qb + p.weight_force * np.eye(len(free))
+        h = 0.5 * (h + h.T)
+        g = qb.T @ (aqp @ x0 - x_ref) - p.weight_force * u_ref[free]
+        n_feet = len(free) // 3
+        c = self._pyramids.get(n_feet)
+        if c is None:
+            c = self._pyramids[n_feet] = np.kron(np.eye(n_feet), self._pyramid)
+        lower = np.tile([-np.inf, 0.0, -np.inf, 0.0, p.min_normal_force_n], n_feet)
+        upper = np.tile([0.0, np.inf, 0.0, np.inf, p.max_normal_force_n], n_feet)
+        qp = self._qp_for(tuple(stance))
+        if qp.results.x.size == len(free) and self._warm:
+            qp.update(H=h, g=g)
+        else:
+            qp.init(h, g, None, None, c, lower, upper)
+        self._warm = True
+        qp.solve()
+        u = np.zeros(self.nu)
+        u[free] = qp.results.x
+        info = qp.results.info
+        status = str(info.status).split(".")[-1]
+        if not np.all(np.isfinite(u)):
+            u = u_ref.copy()
+            status = "NONFINITE"
+        forces = u.reshape(n, 4, 3)
+        predicted = (aqp @ x0 + bqp @ u).reshape(n, NX)
+        return MpcSolution(forces=forces[0].copy(), force_plan=forces, predicted_states=predicted, status=status,
+                           iterations=int(info.iter), info={"solve_time_us": float(info.solve_time)})

@@ -1,0 +1,239 @@
+"""Hierarchical QP whole-body controller (paper section VI-D, 500 Hz).
+
+Decision variables ``x = [qdd (nv), f (4 x 3)]``. Level 1 (hard constraints): floating-base
+rows of the dynamics ``M_b qdd + h_b = J_b^T f``, stance feet do not accelerate (but for a stiff
+pull back onto their foothold if they creep), swing feet carry no force, stance forces in
+friction pyramids, joint torques within the effort limits. Level 2 (weighted least squares,
+solved inside level 1's feasible set in the same proxsuite QP): the swing foot follows its
+reference arc (the end-effector constraint that matters on bars), the base follows its pose
+reference, the contact forces follow the MPC, a light posture task fills the null space.
+The torques ``tau = M_j qdd + h_j - J_j^T f`` go out with PD targets integrated from ``qdd``.
+Dynamics from pinocchio (crba/nle, frame Jacobians, classical frame accelerations).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+import proxsuite
+
+from rebar_planner.core.control.reference import ReferenceSample
+from rebar_planner.core.robot import RobotModel
+from rebar_planner.core.sim.simulator import JointCommand
+
+LWA = pin.LOCAL_WORLD_ALIGNED
+_SKEW_Z = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])  # [z]x: z cross (.)
+
+
+@dataclass
+class ModelTerms:
+    """Pinocchio terms at one state (world-aligned frames)."""
+
+    mass: np.ndarray
+    nle: np.ndarray
+    foot_jacobians: list[np.ndarray]  # (3, nv) each, sphere centres
+    foot_drifts: list[np.ndarray]  # J-dot v of the centres, m/s^2
+    contact_jacobians: list[np.ndarray]  # (3, nv), rolling contact points
+    contact_drifts: list[np.ndarray]
+    base_jacobian: np.ndarray  # (6, nv)
+    base_drift: np.ndarray  # (6,)
+
+
+@dataclass(frozen=True)
+class WbcParameters:
+    """Gains, task weights and limits of the whole-body QP."""
+
+    control_period_s: float = 0.002
+    friction: float = 0.6
+    min_normal_force_n: float = 0.0
+    max_normal_force_n: float = 200.0
+    kp_base_position: float = 400.0  # 1/s^2
+    kd_base_position: float = 40.0  # 1/s
+    kp_base_orientation: float = 400.0
+    kd_base_orientation: float = 40.0
+    kp_swing: float = 900.0
+    kd_swing: float = 60.0
+    kp_stance: float = 100.0  # 1/s^2: a stance foot that creeps is pulled back to its foothold
+    kd_stance: float = 20.0
+    stance_pull_limit_m: float = 0.01  # the pull acts on at most this much error: a misplaced foot is not dragged
+    kp_posture: float = 100.0
+    kd_posture: float = 20.0
+    weight_swing: float = 100.0
+    weight_base: float = 1.0
+    weight_force: float = 1e-3  # per N^2, against the MPC forces
+    weight_posture: float = 1e-3
+    weight_regularisation: float = 1e-6
+    joint_kp_stance: float = 0.0  # N m/rad, PD around the integrated WBC targets
+    joint_kd_stance: float = 1.0  # N m s/rad
+    joint_kp_swing: float = 10.0
+    joint_kd_swing: float = 1.0
+    base_frame: str = "base"
+    rolling_contact: bool = False  # True: the foot sphere rolls (contact point still); False: its centre stays
+    max_iterations: int = 200
+    eps_abs: float = 1e-6
+
+
+@dataclass
+class WbcSolution:
+    """Torques and the PD command, plus what the QP decided."""
+
+    command: JointCommand
+    joint_accelerations: np.ndarray  # (nv,)
+    contact_forces: np.ndarray  # (4, 3) N
+    status: str
+
+
+class WholeBodyController:
+    """The 500 Hz QP: builds the two levels from pinocchio terms and solves them with proxsuite."""
+
+    def __init__(self, robot: RobotModel, params: WbcParameters | None = None) -> None:
+        self.robot = robot
+        self.p = params or WbcParameters()
+        self.model = robot.model
+        self.data = robot.model.createData()
+        if not self.model.existFrame(self.p.base_frame):
+            raise ValueError(f"WBC base frame {self.p.base_frame!r} is not in the robot model")
+        self.base_frame_id = self.model.getFrameId(self.p.base_frame)
+        self.nv, self.nj = robot.nv, robot.nj
+        self.nx = self.nv + 12
+        self.n_eq = 6 + 12
+        self.n_in = 20 + self.nj
+        self.qp = proxsuite.proxqp.dense.QP(self.nx, self.n_eq, self.n_in)
+        self.qp.settings.eps_abs = self.p.eps_abs
+        self.qp.settings.max_iter = self.p.max_iterations
+        self.qp.settings.verbose = False
+        self.qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+        self._initialised = False
+        mu = self.p.friction
+        row = np.array([[1.0, 0.0, -mu], [1.0, 0.0, mu], [0.0, 1.0, -mu], [0.0, 1.0, mu], [0.0, 0.0, 1.0]])
+        self.friction_rows = np.kron(np.eye(4), row)
+        self.leg_of_joint = self._leg_of_joint()
+
+    def _leg_of_joint(self) -> np.ndarray:
+        """(nj,) index of the leg each actuated joint moves (from the kinematic tree, not from its order)."""
+        owner = np.full(self.nj, -1)
+        for leg, fid in enumerate(self.robot.foot_frame_ids):
+            for joint in self.model.supports[self.model.frames[fid].parentJoint]:
+                iv = self.model.joints[joint].idx_v
+                if iv >= 6:
+                    owner[iv - 6 : iv - 6 + self.model.joints[joint].nv] = leg
+        return owner
+
+    def update_model(self, q: np.ndarray, v: np.ndarray) -> ModelTerms:
+        """Mass matrix, nonlinear terms, foot and base Jacobians and drifts (J-dot v), from pinocchio."""
+        model, data = self.model, self.data
+        pin.computeAllTerms(model, data, q, v)
+        mass = np.triu(data.M) + np.triu(data.M, 1).T
+        nle = data.nle.copy()
+        pin.forwardKinematics(model, data, q, v, np.zeros(self.nv))
+        pin.updateFramePlacements(model, data)
+        centre, centre_drift, contact, contact_drift = [], [], [], []
+        rolling = self.robot.config.foot_radius_m * _SKEW_Z * float(self.p.rolling_contact)
+        for fid in self.robot.foot_frame_ids:
+            jac = pin.getFrameJacobian(model, data, fid, LWA)
+            acc = pin.getFrameClassicalAcceleration(model, data, fid, LWA)
+            centre.append(jac[:3])
+            centre_drift.append(acc.linear.copy())
+            # rolling_contact: the sphere rolls, so the point r below its centre stands still instead.
+            contact.append(jac[:3] + rolling @ jac[3:])
+            contact_drift.append(acc.linear + rolling @ acc.angular)
+        jb = pin.getFrameJacobian(model, data, self.base_frame_id, LWA)
+        db = pin.getFrameClassicalAcceleration(model, data, self.base_frame_id, LWA).vector.copy()
+        return ModelTerms(mass, nle, centre, centre_drift, contact, contact_drift, jb, db)
+
+    def solve(self, q: np.ndarray, v: np.ndarray, ref: ReferenceSample, mpc_forces: np.ndarray,
+              contact: np.ndarray | None = None) -> WbcSolution:
+        """Torques and PD targets tracking ``ref`` from state (q, v) with the given stance flags."""
+        p, nv, nj = self.p, self.nv, self.nj
+        contact = ref.contact if contact is None else np.asarray(contact, dtype=bool)
+        terms = self.update_model(q, v)
+        mass, nle, jb, db = terms.mass, terms.nle, terms.base_jacobian, terms.base_drift
+        jac, drift = terms.foot_jacobians, terms.foot_drifts
+        jcontact, dcontact = terms.contact_jacobians, terms.contact_drifts
+        jc = np.vstack(jcontact)  # (12, nv): forces act at the contact points
+        x_feet = np.array([self.data.oMf[fid].translation for fid in self.robot.foot_frame_ids])
+        # ---- level 1: dynamics, contacts, friction, torque limits
+        a_eq = np.zeros((self.n_eq, self.nx))
+        b_eq = np.zeros(self.n_eq)
+        a_eq[0:6, :nv] = mass[0:6]
+        a_eq[0:6, nv:] = -jc[:, 0:6].T
+        b_eq[0:6] = -nle[0:6]
+        for leg in range(4):
+            rows = slice(6 + 3 * leg, 9 + 3 * leg)
+            if contact[leg]:
+                a_eq[rows, :nv] = jcontact[leg]
+                creep = np.clip(ref.foot_positions[leg] - x_feet[leg], -p.stance_pull_limit_m, p.stance_pull_limit_m)
+                pull = p.kp_stance * creep - p.kd_stance * (jcontact[leg] @ v)
+                b_eq[rows] = pull - dcontact[leg]
+            else:
+                a_eq[rows, nv + 3 * leg:nv + 3 * leg + 3] = np.eye(3)
+        c_in = np.zeros((self.n_in, self.nx))
+        lower = np.full(self.n_in, -np.inf)
+        upper = np.full(self.n_in, np.inf)
+        c_in[0:20, nv:] = self.friction_rows
+        for leg in range(4):
+            i = 5 * leg
+            if contact[leg]:
+                lower[i:i + 5] = [-np.inf, 0.0, -np.inf, 0.0, p.min_normal_force_n]
+                upper[i:i + 5] = [0.0, np.inf, 0.0, np.inf, p.max_normal_force_n]
+        tau_limit = self.robot.effort_limits
+        c_in[20:, :nv] = mass[6:]
+        c_in[20:, nv:] = -jc[:, 6:].T
+        lower[20:] = -tau_limit - nle[6:]
+        upper[20:] = tau_limit - nle[6:]
+        # ---- level 2: weighted tasks
+        h = p.weight_regularisation * np.eye(self.nx)
+        g = np.zeros(self.nx)
+
+        def task(rows: np.ndarray, target: np.ndarray, weight: float) -> None:
+            nonlocal g
+            h[:, :] += weight * rows.T @ rows
+            g -= weight * rows.T @ target
+
+        for leg in range(4):
+            if contact[leg]:
+                continue
+            vel = jac[leg] @ v
+            acc = (ref.foot_accelerations[leg] + p.kp_swing * (ref.foot_positions[leg] - x_feet[leg])
+                   + p.kd_swing * (ref.foot_velocities[leg] - vel))
+            rows = np.zeros((3, self.nx))
+            rows[:, :nv] = jac[leg]
+            task(rows, acc - drift[leg], p.weight_swing)
+        base = self.data.oMf[self.base_frame_id]
+        twist = jb @ v
+        acc_lin = (ref.base_linear_acceleration + p.kp_base_position * (ref.base_position - base.translation)
+                   + p.kd_base_position * (ref.base_linear_velocity - twist[0:3]))
+        acc_ang = (ref.base_angular_acceleration
+                   + p.kp_base_orientation * (base.rotation @ pin.log3(base.rotation.T @ ref.base_rotation))
+                   + p.kd_base_orientation * (ref.base_angular_velocity - twist[3:6]))
+        rows = np.zeros((6, self.nx))
+        rows[:, :nv] = jb
+        task(rows, np.concatenate([acc_lin, acc_ang]) - db, p.weight_base)
+        rows = np.zeros((12, self.nx))
+        rows[:, nv:] = np.eye(12)
+        task(rows, np.where(np.repeat(contact, 3), np.asarray(mpc_forces, dtype=float).ravel(), 0.0), p.weight_force)
+        qj, dqj = q[7:], v[6:]
+        qdd_posture = p.kp_posture * (ref.joint_positions - qj) + p.kd_posture * (ref.joint_velocities - dqj)
+        rows = np.zeros((nj, self.nx))
+        rows[:, 6:nv] = np.eye(nj)
+        task(rows, qdd_posture, p.weight_posture)
+        if not self._initialised:
+            self.qp.init(h, g, a_eq, b_eq, c_in, lower, upper)
+            self._initialised = True
+        else:
+            self.qp.update(H=h, g=g, A=a_eq, b=b_eq, C=c_in, l=lower, u=upper)
+        self.qp.solve()
+        x = np.asarray(self.qp.results.x, dtype=float)
+        status = str(self.qp.results.info.status).split(".")[-1]
+        qdd, forces = x[:nv], x[nv:]
+        tau = np.clip(mass[6:] @ qdd + nle[6:] - jc[:, 6:].T @ forces, -tau_limit, tau_limit)
+        dt = p.control_period_s
+        swing_joint = (self.leg_of_joint >= 0) & ~contact[np.maximum(self.leg_of_joint, 0)]
+        command = JointCommand(
+            position=qj + dqj * dt + 0.5 * qdd[6:] * dt * dt, velocity=dqj + qdd[6:] * dt, effort=tau,
+            kp=np.where(swing_joint, p.joint_kp_swing, p.joint_kp_stance),
+            kd=np.where(swing_joint, p.joint_kd_swing, p.joint_kd_stance))
+        return WbcSolution(command=command, joint_accelerations=qdd, contact_forces=forces.reshape(4, 3),
+                           status=status)

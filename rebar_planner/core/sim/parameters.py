@@ -1,0 +1,70 @@
+"""Simulator parameters: defaults, and loading from a ROS 2 ``ros__parameters`` YAML file."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, TypeVar
+
+import yaml
+
+T = TypeVar("T")
+
+
+def dataclass_from_ros_yaml(cls: type[T], path: str | Path, node_name: str = "/**") -> T:
+    """Build the parameters dataclass ``cls`` from a ``<node>: ros__parameters:`` YAML file.
+
+    Keys that are not fields of ``cls`` (node-only parameters) are ignored; a missing file is an error.
+    """
+    data = yaml.safe_load(Path(path).read_text()) or {}
+    section: dict[str, Any] = {}
+    for key, value in data.items():
+        if key in (node_name, "/**") and isinstance(value, dict):
+            section.update(value.get("ros__parameters", {}))
+    names = {f.name for f in dataclasses.fields(cls)}
+    return cls(**{k: v for k, v in section.items() if k in names})
+
+
+@dataclass(frozen=True)
+class SimParameters:
+    """MuJoCo world and sensor settings (DESIGN section 2, tracking experiment)."""
+
+    timestep_s: float = 0.001  # physics step
+    control_period_s: float = 0.002  # one WBC tick (500 Hz): lockstep advances by this much
+    friction: float = 0.6  # foot-bar Coulomb friction coefficient mu
+    torsional_friction_m: float = 0.005  # MuJoCo torsional friction length (rubber foot patch)
+    rolling_friction_m: float = 0.02  # rolling resistance length: a rubber foot does not roll off a bar
+    contact_time_constant_s: float = 0.004  # MuJoCo solref time constant: stiffer than the 0.02 s default
+    impratio: float = 10.0  # elliptic-cone friction-to-normal impedance ratio: little creep in stance
+    noslip_iterations: int = 2
+    floor_gap_m: float = 0.0  # floor top at the bottom of the lower bar layer minus this gap
+    seed: int = 0
+    noise_joint_position_rad: float = 0.0
+    noise_joint_velocity_rad_s: float = 0.0
+    noise_gyro_rad_s: float = 0.0
+    noise_accelerometer_m_s2: float = 0.0
+    noise_orientation_rad: float = 0.0
+    noise_mocap_position_m: float = 0.0
+    noise_mocap_orientation_rad: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not (0.0 < self.timestep_s <= self.control_period_s):
+            raise ValueError(f"timestep_s must be in (0, control_period_s], got {self.timestep_s}")
+        steps = self.control_period_s / self.timestep_s
+        if abs(steps - round(steps)) > 1e-9:
+            raise ValueError(f"control_period_s {self.control_period_s} is not a multiple of timestep_s "
+                             f"{self.timestep_s}")
+        if self.contact_time_constant_s < 2.0 * self.timestep_s:
+            raise ValueError(f"contact_time_constant_s {self.contact_time_constant_s} must be at least twice "
+                             f"timestep_s {self.timestep_s}")
+        if self.friction <= 0.0:
+            raise ValueError(f"friction must be positive, got {self.friction}")
+
+    @property
+    def substeps(self) -> int:
+        return round(self.control_period_s / self.timestep_s)
+
+    @classmethod
+    def from_yaml(cls, path: str | Path) -> SimParameters:
+        return dataclass_from_ros_yaml(cls, path)

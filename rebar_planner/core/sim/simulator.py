@@ -1,0 +1,209 @@
+"""A torque-level MuJoCo simulator of the robot on the rebar grid (DESIGN section 1).
+
+Joint commands follow the JointCommand message: ``effort = tau_ff + kp (q_des - q) +
+kd (dq_des - dq)``, clamped to the effort limits and re-evaluated at every physics step.
+Sensors: joint encoders, an IMU at the base (orientation, angular velocity, linear
+acceleration) and a motion-capture base pose and twist, each with optional seeded noise.
+Configurations use pinocchio's convention (quaternion x y z w, base twist in the base frame).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+import pinocchio as pin
+
+from rebar_planner.core.grid import RebarGrid
+from rebar_planner.core.robot import RobotModel
+from rebar_planner.core.sim.parameters import SimParameters
+from rebar_planner.core.sim.world import build_world
+
+
+@dataclass
+class JointCommand:
+    """PD + feed-forward joint command in the robot's joint order (rad, rad/s, N m, N m/rad, N m s/rad)."""
+
+    position: np.ndarray
+    velocity: np.ndarray
+    effort: np.ndarray
+    kp: np.ndarray
+    kd: np.ndarray
+
+    @classmethod
+    def zero(cls, nj: int) -> JointCommand:
+        z = np.zeros(nj)
+        return cls(z.copy(), z.copy(), z.copy(), z.copy(), z.copy())
+
+    def torques(self, q: np.ndarray, dq: np.ndarray, effort_limits: np.ndarray) -> np.ndarray:
+        """Joint torques (N m) this command asks for at joint state (q, dq), clamped to the limits."""
+        tau = self.effort + self.kp * (self.position - q) + self.kd * (self.velocity - dq)
+        return np.clip(tau, -effort_limits, effort_limits)
+
+
+@dataclass
+class SensorReading:
+    """What the robot's sensors report at one instant."""
+
+    time_s: float
+    joint_positions: np.ndarray  # rad, robot joint order
+    joint_velocities: np.ndarray  # rad/s
+    joint_efforts: np.ndarray  # N m, applied
+    imu_orientation: np.ndarray  # quaternion x y z w, world from base
+    imu_angular_velocity: np.ndarray  # rad/s, base frame
+    imu_linear_acceleration: np.ndarray  # m/s^2, base frame, specific force (reads +g at rest)
+    base_position: np.ndarray  # m, motion capture, world
+    base_orientation: np.ndarray  # quaternion x y z w, motion capture
+    base_linear_velocity: np.ndarray  # m/s, world frame (motion capture)
+    base_angular_velocity: np.ndarray  # rad/s, base frame (motion capture)
+
+
+class RebarSim:
+    """MuJoCo world of one robot on one grid; advance it with commands, read its sensors."""
+
+    def __init__(self, robot: RobotModel, grid: RebarGrid, params: SimParameters | None = None) -> None:
+        self.robot = robot
+        self.grid = grid
+        self.params = params or SimParameters()
+        self.model, self.index = build_world(robot, grid, self.params)
+        self.data = mujoco.MjData(self.model)
+        self.rng = np.random.default_rng(self.params.seed)
+        self.command = JointCommand.zero(robot.nj)
+        self._applied = np.zeros(robot.nj)
+        self._push_force = np.zeros(3)
+        self._push_until_s = -np.inf
+        self._sensor = {name: self.model.sensor(name) for name in ("imu_quat", "imu_gyro", "imu_accel")}
+        self.reset(robot.nominal_configuration(grid.start.x, grid.start.y, grid.start.yaw))
+
+    @property
+    def time_s(self) -> float:
+        return float(self.data.time)
+
+    def reset(self, q: np.ndarray, v: np.ndarray | None = None) -> None:
+        """Place the robot at pinocchio configuration ``q`` (velocity ``v``, default zero); time restarts at 0."""
+        mujoco.mj_resetData(self.model, self.data)
+        q = np.asarray(q, dtype=float)
+        v = np.zeros(self.robot.nv) if v is None else np.asarray(v, dtype=float)
+        if q.shape != (self.robot.nq,) or v.shape != (self.robot.nv,) or not (np.all(np.isfinite(q))
+                                                                               and np.all(np.isfinite(v))):
+            raise ValueError(f"reset needs finite q ({self.robot.nq},) and v ({self.robot.nv},), got {q.shape}, "
+                             f"{v.shape}")
+        rotation = pin.Quaternion(q[6], q[3], q[4], q[5]).normalized().matrix()
+        self.data.qpos[0:3] = q[0:3]
+        self.data.qpos[3:7] = [q[6], q[3], q[4], q[5]]
+        self.data.qpos[self.index.qpos_of_joint] = q[7:]
+        self.data.qvel[0:3] = rotation @ v[0:3]
+        self.data.qvel[3:6] = v[3:6]
+        self.data.qvel[self.index.dof_of_joint] = v[6:]
+        self.command = JointCommand.zero(self.robot.nj)
+        self._push_until_s = -np.inf
+        mujoco.mj_forward(self.model, self.data)
+
+    def set_command(self, command: JointCommand) -> None:
+        """Hold ``command`` until the next one (a zero-order hold, like a joint driver)."""
+        for name in ("position", "velocity", "effort", "kp", "kd"):
+            value = np.asarray(getattr(command, name), dtype=float)
+            if value.shape != (self.robot.nj,) or not np.all(np.isfinite(value)):
+                raise ValueError(f"joint command {name}: expected {self.robot.nj} finite values, got {value}")
+        self.command = command
+
+    def push(self, force_n: np.ndarray, duration_s: float) -> None:
+        """Apply an external force (N, world frame) at the base origin for ``duration_s`` from now."""
+        force = np.asarray(force_n, dtype=float)
+        if force.shape != (3,) or not np.all(np.isfinite(force)) or not np.isfinite(duration_s) or duration_s < 0:
+            raise ValueError(f"push: need a finite 3-vector force and a duration >= 0, got {force}, {duration_s}")
+        self._push_force = force
+        self._push_until_s = self.time_s + duration_s
+
+    def step(self) -> None:
+        """One physics step with the held command re-evaluated on the current joint state."""
+        q = self.data.qpos[self.index.qpos_of_joint]
+        dq = self.data.qvel[self.index.dof_of_joint]
+        self._applied = self.command.torques(q, dq, self.robot.effort_limits)
+        self.data.ctrl[self.index.actuator_of_joint] = self._applied
+        self.data.xfrc_applied[self.index.root_body, :] = 0.0
+        if self.time_s < self._push_until_s - 1e-12:
+            self.data.xfrc_applied[self.index.root_body, 0:3] = self._push_force
+        mujoco.mj_step(self.model, self.data)
+
+    def advance(self, duration_s: float | None = None) -> None:
+        """Advance by ``duration_s`` (default: one control period)."""
+        steps = self.params.substeps if duration_s is None else round(duration_s / self.params.timestep_s)
+        for _ in range(steps):
+            self.step()
+
+    # ------------------------------------------------------------------ ground truth and sensors
+    def configuration(self) -> tuple[np.ndarray, np.ndarray]:
+        """True pinocchio (q, v): base twist in the base frame."""
+        q = np.empty(self.robot.nq)
+        v = np.empty(self.robot.nv)
+        w, x, y, z = self.data.qpos[3:7]
+        q[0:3] = self.data.qpos[0:3]
+        q[3:7] = [x, y, z, w]
+        q[7:] = self.data.qpos[self.index.qpos_of_joint]
+        rotation = pin.Quaternion(w, x, y, z).matrix()
+        v[0:3] = rotation.T @ self.data.qvel[0:3]
+        v[3:6] = self.data.qvel[3:6]
+        v[6:] = self.data.qvel[self.index.dof_of_joint]
+        return q, v
+
+    def foot_contacts(self) -> np.ndarray:
+        """(4,) bool: which foot spheres touch the world now, leg order."""
+        touching = np.zeros(len(self.index.foot_geoms), dtype=bool)
+        for i in range(self.data.ncon):
+            contact = self.data.contact[i]
+            for leg, geom in enumerate(self.index.foot_geoms):
+                if geom in (contact.geom1, contact.geom2):
+                    touching[leg] = True
+        return touching
+
+    def foot_contact_geoms(self) -> list[set[str]]:
+        """Names of the world geoms each foot touches now (e.g. ``bar_12``), leg order."""
+        names: list[set[str]] = [set() for _ in self.index.foot_geoms]
+        for i in range(self.data.ncon):
+            contact = self.data.contact[i]
+            for leg, geom in enumerate(self.index.foot_geoms):
+                if geom == contact.geom1:
+                    names[leg].add(self.model.geom(contact.geom2).name)
+                elif geom == contact.geom2:
+                    names[leg].add(self.model.geom(contact.geom1).name)
+        return names
+
+    def read_sensors(self) -> SensorReading:
+        """Sensor values now, with the configured noise (seeded)."""
+        p = self.params
+        q, v = self.configuration()
+        nj = self.robot.nj
+        imu_quat_wxyz = self._read("imu_quat")
+        orientation = _perturb_quaternion(np.array([*imu_quat_wxyz[1:], imu_quat_wxyz[0]]),
+                                          p.noise_orientation_rad, self.rng)
+        mocap_quat = _perturb_quaternion(q[3:7].copy(), p.noise_mocap_orientation_rad, self.rng)
+        return SensorReading(
+            time_s=self.time_s,
+            joint_positions=q[7:] + self._noise(p.noise_joint_position_rad, nj),
+            joint_velocities=v[6:] + self._noise(p.noise_joint_velocity_rad_s, nj),
+            joint_efforts=self._applied.copy(),
+            imu_orientation=orientation,
+            imu_angular_velocity=self._read("imu_gyro") + self._noise(p.noise_gyro_rad_s, 3),
+            imu_linear_acceleration=self._read("imu_accel") + self._noise(p.noise_accelerometer_m_s2, 3),
+            base_position=q[0:3] + self._noise(p.noise_mocap_position_m, 3),
+            base_orientation=mocap_quat,
+            base_linear_velocity=self.data.qvel[0:3].copy(),
+            base_angular_velocity=v[3:6].copy(),
+        )
+
+    def _read(self, name: str) -> np.ndarray:
+        sensor = self._sensor[name]
+        return self.data.sensordata[sensor.adr[0]:sensor.adr[0] + sensor.dim[0]].copy()
+
+    def _noise(self, std: float, n: int) -> np.ndarray:
+        return self.rng.normal(0.0, std, n) if std > 0.0 else np.zeros(n)
+
+
+def _perturb_quaternion(quat_xyzw: np.ndarray, std_rad: float, rng: np.random.Generator) -> np.ndarray:
+    if std_rad <= 0.0:
+        return quat_xyzw
+    delta = pin.exp3(rng.normal(0.0, std_rad, 3))
+    rotation = pin.Quaternion(quat_xyzw[3], *quat_xyzw[:3]).matrix() @ delta
+    return pin.Quaternion(rotation).coeffs().copy()

@@ -1,0 +1,289 @@
+"""controller node: state estimation, 100 Hz MPC and 500 Hz WBC (paper section VI-D).
+
+Subscribes ``/joint_states``, ``/imu``, ``/odom`` (sensor QoS); each complete state (the
+three messages with one stamp) is fused and answered with one ``/joint_command`` whose
+``step`` is the state's control step, so a lockstep simulator can advance. The MPC runs
+when 10 ms (parameter) of node time have passed, the WBC on every state. A watchdog timer
+on the node clock (sim time with ``use_sim_time``) enters the safe stop (zero feed-forward,
+joint damping) when no state arrived for ``state_timeout_s``. Services ``stand`` and ``stop``
+(std_srvs/Trigger); action ``execute_trajectory`` (rebar_msgs_py/ExecuteTrajectory) tracks a
+whole-body reference and reports the base position error as feedback.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+import rclpy
+from nav_msgs.msg import Odometry
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.task import Future
+from rebar_msgs_py.action import ExecuteTrajectory
+from rebar_msgs_py.msg import JointCommand as JointCommandMsg
+from sensor_msgs.msg import Imu, JointState
+from std_srvs.srv import Trigger
+
+from rebar_planner.core.control.controller import ControllerMode, ControllerParameters, LocomotionController
+from rebar_planner.core.control.estimator import EstimatorParameters
+from rebar_planner.core.control.mpc import MpcParameters
+from rebar_planner.core.control.reference import Reference
+from rebar_planner.core.control.wbc import WbcParameters
+from rebar_planner.core.robot import RobotModel
+from rebar_planner.core.sim.simulator import JointCommand, SensorReading
+from rebar_planner.nodes.conversions import MessageError, trajectory_from_msg
+from rebar_planner.nodes.qos import RELIABLE, SENSOR
+
+PARAMETER_GROUPS: dict[str, type] = {"": ControllerParameters, "mpc.": MpcParameters, "wbc.": WbcParameters,
+                                     "estimator.": EstimatorParameters}
+FEEDBACK_PERIOD_S = 0.1
+
+
+def _ros_value(value: Any) -> Any:
+    return [float(x) for x in value] if isinstance(value, tuple) else value
+
+
+def stamp_seconds(stamp) -> float:
+    return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
+
+
+def reading_from_msgs(joints: JointState, imu: Imu, odom: Odometry, joint_names: list[str]) -> SensorReading:
+    """A SensorReading in the robot's joint order from the three state messages."""
+    if set(joints.name) != set(joint_names) or len(joints.position) != len(joints.name) \
+            or len(joints.velocity) != len(joints.name):
+        raise MessageError(f"joint state names/values do not match the robot's joints {joint_names}")
+    order = [list(joints.name).index(n) for n in joint_names]
+    effort = np.asarray(joints.effort, dtype=float)[order] if len(joints.effort) == len(joints.name) \
+        else np.zeros(len(joint_names))
+    o = odom.pose.pose.orientation
+    quat = np.array([o.x, o.y, o.z, o.w])
+    import pinocchio as pin
+
+    rotation = pin.Quaternion(o.w, o.x, o.y, o.z).normalized().matrix()
+    t = odom.twist.twist
+    return SensorReading(
+        time_s=stamp_seconds(joints.header.stamp),
+        joint_positions=np.asarray(joints.position, dtype=float)[order],
+        joint_velocities=np.asarray(joints.velocity, dtype=float)[order], joint_efforts=effort,
+        imu_orientation=np.array([imu.orientation.x, imu.orientation.y, imu.orientation.z, imu.orientation.w]),
+        imu_angular_velocity=np.array([imu.angular_velocity.x, imu.angular_velocity.y, imu.angular_velocity.z]),
+        imu_linear_acceleration=np.array([imu.linear_acceleration.x, imu.linear_acceleration.y,
+                                          imu.linear_acceleration.z]),
+        base_position=np.array([odom.pose.pose.position.x, odom.pose.pose.position.y, odom.pose.pose.position.z]),
+        base_orientation=quat,
+        base_linear_velocity=rotation @ np.array([t.linear.x, t.linear.y, t.linear.z]),
+        base_angular_velocity=np.array([t.angular.x, t.angular.y, t.angular.z]))
+
+
+def command_to_msg(command: JointCommand, joint_names: list[str], step: int, stamp) -> JointCommandMsg:
+    msg = JointCommandMsg()
+    msg.header.stamp = stamp
+    msg.step = int(step)
+    msg.name = list(joint_names)
+    msg.position = command.position.astype(float).tolist()
+    msg.velocity = command.velocity.astype(float).tolist()
+    msg.effort = command.effort.astype(float).tolist()
+    msg.kp = command.kp.astype(float).tolist()
+    msg.kd = command.kd.astype(float).tolist()
+    return msg
+
+
+class ControllerNode(Node):
+    """ROS plumbing around core.control.LocomotionController."""
+
+    def __init__(self) -> None:
+        super().__init__("controller")
+        self.declare_parameter("robot_file", "")
+        groups = {}
+        for prefix, cls in PARAMETER_GROUPS.items():
+            defaults = cls()
+            values = {}
+            for f in dataclasses.fields(cls):
+                if prefix == "wbc." and f.name == "control_period_s":
+                    continue  # one WBC period: the controller's own
+                self.declare_parameter(prefix + f.name, _ros_value(getattr(defaults, f.name)))
+                value = self.get_parameter(prefix + f.name).value
+                values[f.name] = tuple(value) if isinstance(getattr(defaults, f.name), tuple) else value
+            groups[prefix] = values
+        params = ControllerParameters(**groups[""])
+        robot_file = self.get_parameter("robot_file").value or None  # empty: the default robot
+        self.robot = RobotModel.from_yaml(robot_file)
+        self.controller = LocomotionController(
+            self.robot, params, MpcParameters(**groups["mpc."]),
+            WbcParameters(**groups["wbc."], control_period_s=params.wbc_period_s),
+            EstimatorParameters(**groups["estimator."]))
+        self._joints: JointState | None = None
+        self._imu: Imu | None = None
+        self._odom: Odometry | None = None
+        self._last_stamp: float | None = None
+        self._goal_done: Future | None = None
+        self._goal_result: ExecuteTrajectory.Result | None = None
+        self._goal_handle = None
+        self._errors: list[float] = []
+        self._last_feedback_s = -np.inf
+        self._command_pub = self.create_publisher(JointCommandMsg, "/joint_command", RELIABLE)
+        self.create_subscription(JointState, "/joint_states", self._on_joints, SENSOR)
+        self.create_subscription(Imu, "/imu", self._on_imu, SENSOR)
+        self.create_subscription(Odometry, "/odom", self._on_odom, SENSOR)
+        self.create_service(Trigger, "stand", self._on_stand)
+        self.create_service(Trigger, "stop", self._on_stop)
+        self._action = ActionServer(self, ExecuteTrajectory, "execute_trajectory", self._execute,
+                                    goal_callback=self._on_goal, cancel_callback=lambda _: CancelResponse.ACCEPT)
+        self.create_timer(params.state_timeout_s / 4.0, self._watchdog)
+
+    def now_s(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    # ------------------------------------------------------------------ state in, command out
+    def _on_joints(self, msg: JointState) -> None:
+        self._joints = msg
+        self._try_tick()
+
+    def _on_imu(self, msg: Imu) -> None:
+        self._imu = msg
+        self._try_tick()
+
+    def _on_odom(self, msg: Odometry) -> None:
+        self._odom = msg
+        self._try_tick()
+
+    def _try_tick(self) -> None:
+        if self._joints is None or self._imu is None or self._odom is None:
+            return
+        stamps = {stamp_seconds(m.header.stamp) for m in (self._joints, self._imu, self._odom)}
+        if len(stamps) != 1:
+            return
+        stamp = stamps.pop()
+        if stamp == self._last_stamp:  # a re-sent state (lockstep): answer it again, in the current mode
+            self._publish(self.controller.tick(stamp).command, stamp)
+            return
+        if self._last_stamp is not None and stamp < self._last_stamp:
+            self.controller.estimator.reset()  # the simulator was reset
+        try:
+            reading = reading_from_msgs(self._joints, self._imu, self._odom, self.robot.joint_names)
+            self.controller.update_state(reading, stamp)
+        except (MessageError, ValueError) as exc:
+            self.get_logger().warning(f"bad state ignored: {exc}")
+            return
+        self._last_stamp = stamp
+        try:
+            result = self.controller.tick(stamp)
+        except ValueError as exc:
+            self.controller.stop(f"controller error: {exc}")
+            self.get_logger().error(str(exc))
+            result = self.controller.tick(stamp)
+        self._publish(result.command, stamp)
+        self._track_goal(stamp, result)
+
+    def _publish(self, command: JointCommand, stamp: float) -> None:
+        step = round(stamp / self.controller.p.wbc_period_s)
+        self._command_pub.publish(command_to_msg(command, self.robot.joint_names, step,
+                                                 self.get_clock().now().to_msg()))
+
+    def _watchdog(self) -> None:
+        now = self.now_s()
+        if self.controller.mode == ControllerMode.TRACKING and self.controller.is_stale(now):
+            result = self.controller.tick(now)  # enters the safe stop
+            self.get_logger().warning(f"safe stop: {self.controller.stop_reason}")
+            self._publish(result.command, now)
+            self._finish_goal(False, self.controller.stop_reason)
+
+    # ------------------------------------------------------------------ services and the action
+    def _on_stand(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        if self._last_stamp is None:
+            response.success, response.message = False, "no robot state received yet"
+            return response
+        self._finish_goal(False, "preempted by stand")
+        self.controller.stand(self._last_stamp)
+        self.controller.restart_watchdog(self.now_s())  # building the reference blocked the state callbacks
+        response.success, response.message = True, "standing up over the current footholds"
+        return response
+
+    def _on_stop(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        self.controller.stop("stop requested")
+        self._finish_goal(False, "stopped")
+        response.success, response.message = True, "safe stop: damping only"
+        return response
+
+    def _on_goal(self, goal: ExecuteTrajectory.Goal) -> GoalResponse:
+        try:
+            trajectory = trajectory_from_msg(goal.trajectory)
+            if trajectory.knots < 2 or not np.all(np.diff(trajectory.time_s) > 0.0):
+                raise ValueError(f"need >= 2 knots with increasing times, got {trajectory.knots}")
+            if trajectory.joint_positions.shape[1] != self.robot.nj:
+                raise ValueError(f"{trajectory.joint_positions.shape[1]} joints, the robot has {self.robot.nj}")
+        except (MessageError, ValueError) as exc:
+            self.get_logger().warning(f"rejected trajectory: {exc}")
+            return GoalResponse.REJECT
+        if self._last_stamp is None:
+            self.get_logger().warning("rejected trajectory: no robot state received yet")
+            return GoalResponse.REJECT
+        return GoalResponse.ACCEPT
+
+    async def _execute(self, goal_handle) -> ExecuteTrajectory.Result:
+        self._finish_goal(False, "preempted by a new trajectory")
+        try:
+            reference = Reference(trajectory_from_msg(goal_handle.request.trajectory), self.robot)
+        except (MessageError, ValueError) as exc:
+            goal_handle.abort()
+            return ExecuteTrajectory.Result(success=False, message=f"bad trajectory: {exc}")
+        self._goal_handle, self._errors = goal_handle, []
+        self._goal_done = Future()
+        self.controller.execute(reference, self._last_stamp)
+        self.controller.restart_watchdog(self.now_s())
+        await self._goal_done
+        result = self._goal_result
+        if goal_handle.is_cancel_requested:
+            goal_handle.canceled()
+        elif result.success:
+            goal_handle.succeed()
+        else:
+            goal_handle.abort()
+        return result
+
+    def _track_goal(self, stamp: float, tick) -> None:
+        if self._goal_handle is None:
+            return
+        if self._goal_handle.is_cancel_requested:
+            self.controller.stand(stamp)
+            self.controller.restart_watchdog(self.now_s())
+            self._finish_goal(False, "canceled")
+            return
+        if self.controller.mode != ControllerMode.TRACKING:
+            self._finish_goal(False, f"controller left tracking: {self.controller.stop_reason}")
+            return
+        self._errors.append(tick.base_position_error_m)
+        if stamp - self._last_feedback_s >= FEEDBACK_PERIOD_S:
+            feedback = ExecuteTrajectory.Feedback(time_from_start=tick.reference_time_s,
+                                                  base_position_error=tick.base_position_error_m)
+            self._goal_handle.publish_feedback(feedback)
+            self._last_feedback_s = stamp
+        if self.controller.finished(stamp):
+            self._finish_goal(True, "trajectory tracked to its end")
+
+    def _finish_goal(self, success: bool, message: str) -> None:
+        if self._goal_handle is None or self._goal_done is None:
+            return
+        rms = float(np.sqrt(np.mean(np.square(self._errors)))) if self._errors else 0.0
+        self._goal_result = ExecuteTrajectory.Result(success=success, message=message, base_position_rms=rms)
+        done, self._goal_handle, self._goal_done = self._goal_done, None, None
+        done.set_result(True)
+
+
+def main(args: list[str] | None = None) -> None:
+    rclpy.init(args=args)
+    node = ControllerNode()
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

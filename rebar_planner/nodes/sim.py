@@ -1,0 +1,238 @@
+"""sim node: the MuJoCo simulator of the robot on the rebar grid (DESIGN section 1).
+
+Subscribes ``/rebar_grid`` (latched; the world is built when it arrives) and
+``/joint_command`` (rebar_msgs_py/JointCommand). Publishes ``/clock``, ``/joint_states``,
+``/imu`` and ``/odom`` (motion-capture-like base pose and twist, twist in the base frame).
+Lockstep mode: the world advances one control period only when the command for the
+current step (JointCommand.step) has arrived; the state is re-sent while it waits.
+Real-time mode: a timer advances it at ``real_time_factor`` with the latest command.
+Services: ``~/reset`` (std_srvs/Trigger: the nominal stance at the grid's start with each foot
+snapped to the nearest bar point clear of obstacles; time restarts at 0) and
+``~/mute_sensors`` (std_srvs/SetBool: stop publishing state, for watchdog tests). Topic
+``~/push`` (std_msgs/Float64MultiArray ``[fx, fy, fz, duration_s]``, N and s, world frame).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import rclpy
+from nav_msgs.msg import Odometry
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rebar_msgs_py.msg import JointCommand as JointCommandMsg
+from rebar_msgs_py.msg import RebarGrid as RebarGridMsg
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Imu, JointState
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import SetBool, Trigger
+
+from rebar_planner.core.control.reference import bar_stance_footholds, stance_configuration
+from rebar_planner.core.robot import RobotModel
+from rebar_planner.core.sim import JointCommand, RebarSim, SensorReading, SimParameters
+from rebar_planner.nodes.conversions import MessageError, grid_from_msg
+from rebar_planner.nodes.qos import LATCHED, RELIABLE, SENSOR
+
+REPUBLISH_PERIOD_S = 0.05  # lockstep: re-send the state this often (wall) while no command arrives
+
+
+def stamp_msg(time_s: float):
+    """builtin_interfaces/Time of ``time_s`` seconds."""
+    from builtin_interfaces.msg import Time
+
+    nanoseconds = round(time_s * 1e9)
+    return Time(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
+
+
+def sensor_messages(reading: SensorReading, joint_names: list[str], frame_id: str = "map",
+                    base_frame: str = "base") -> tuple[JointState, Imu, Odometry]:
+    """The three state messages of one sensor reading, stamped with its time."""
+    stamp = stamp_msg(reading.time_s)
+    joints = JointState()
+    joints.header.stamp, joints.header.frame_id = stamp, base_frame
+    joints.name = list(joint_names)
+    joints.position = reading.joint_positions.tolist()
+    joints.velocity = reading.joint_velocities.tolist()
+    joints.effort = reading.joint_efforts.tolist()
+    imu = Imu()
+    imu.header.stamp, imu.header.frame_id = stamp, base_frame
+    imu.orientation.x, imu.orientation.y, imu.orientation.z, imu.orientation.w = map(float, reading.imu_orientation)
+    imu.angular_velocity.x, imu.angular_velocity.y, imu.angular_velocity.z = map(float, reading.imu_angular_velocity)
+    a = reading.imu_linear_acceleration
+    imu.linear_acceleration.x, imu.linear_acceleration.y, imu.linear_acceleration.z = map(float, a)
+    odom = Odometry()
+    odom.header.stamp, odom.header.frame_id, odom.child_frame_id = stamp, frame_id, base_frame
+    p, q = reading.base_position, reading.base_orientation
+    odom.pose.pose.position.x, odom.pose.pose.position.y, odom.pose.pose.position.z = map(float, p)
+    o = odom.pose.pose.orientation
+    o.x, o.y, o.z, o.w = map(float, q)
+    rotation = _rotation(q)
+    v = rotation.T @ reading.base_linear_velocity  # nav_msgs/Odometry: twist in the child frame
+    odom.twist.twist.linear.x, odom.twist.twist.linear.y, odom.twist.twist.linear.z = map(float, v)
+    w = reading.base_angular_velocity
+    odom.twist.twist.angular.x, odom.twist.twist.angular.y, odom.twist.twist.angular.z = map(float, w)
+    return joints, imu, odom
+
+
+def _rotation(xyzw: np.ndarray) -> np.ndarray:
+    import pinocchio as pin
+
+    return pin.Quaternion(float(xyzw[3]), float(xyzw[0]), float(xyzw[1]), float(xyzw[2])).normalized().matrix()
+
+
+def command_from_msg(msg: JointCommandMsg, joint_names: list[str]) -> JointCommand:
+    """A JointCommand in the robot's joint order; missing kp/kd/velocity/effort default to zero."""
+    if len(msg.name) != len(joint_names) or set(msg.name) != set(joint_names):
+        raise MessageError(f"joint command names {list(msg.name)} do not match the robot's {joint_names}")
+    order = [list(msg.name).index(n) for n in joint_names]
+    n = len(joint_names)
+
+    def field(name: str, default_zero: bool) -> np.ndarray:
+        values = np.asarray(getattr(msg, name), dtype=float)
+        if values.size == 0 and default_zero:
+            return np.zeros(n)
+        if values.size != n:
+            raise MessageError(f"joint command {name}: {values.size} values for {n} joints")
+        if not np.all(np.isfinite(values)):
+            raise MessageError(f"joint command {name} is not finite: {values.tolist()}")
+        return values[order]
+
+    return JointCommand(position=field("position", False), velocity=field("velocity", True),
+                        effort=field("effort", True), kp=field("kp", True), kd=field("kd", True))
+
+
+class SimNode(Node):
+    """Owns a RebarSim and turns it into ROS topics and services."""
+
+    def __init__(self) -> None:
+        super().__init__("sim")
+        self.declare_parameter("robot_file", "")
+        self.declare_parameter("lockstep", True)
+        self.declare_parameter("real_time_factor", 1.0)
+        defaults = SimParameters()
+        for f in dataclasses.fields(SimParameters):
+            self.declare_parameter(f.name, getattr(defaults, f.name))
+        self.params = SimParameters(**{f.name: self.get_parameter(f.name).value for f in dataclasses.fields(
+            SimParameters)})
+        robot_file = self.get_parameter("robot_file").value or None  # empty: the default robot
+        self.robot = RobotModel.from_yaml(robot_file)
+        self.lockstep = bool(self.get_parameter("lockstep").value)
+        self.sim: RebarSim | None = None
+        self.muted = False
+        self._clock_pub = self.create_publisher(Clock, "/clock", 10)
+        self._joint_pub = self.create_publisher(JointState, "/joint_states", SENSOR)
+        self._imu_pub = self.create_publisher(Imu, "/imu", SENSOR)
+        self._odom_pub = self.create_publisher(Odometry, "/odom", SENSOR)
+        self.create_subscription(RebarGridMsg, "/rebar_grid", self._on_grid, LATCHED)
+        self.create_subscription(JointCommandMsg, "/joint_command", self._on_command, RELIABLE)
+        self.create_subscription(Float64MultiArray, "~/push", self._on_push, RELIABLE)
+        self.create_service(Trigger, "~/reset", self._on_reset)
+        self.create_service(SetBool, "~/mute_sensors", self._on_mute)
+        if self.lockstep:
+            self.create_timer(REPUBLISH_PERIOD_S, self._republish)
+        else:
+            rtf = float(self.get_parameter("real_time_factor").value)
+            if not rtf > 0.0:
+                raise ValueError(f"real_time_factor must be positive, got {rtf}")
+            self.create_timer(self.params.control_period_s / rtf, self._advance_real_time)
+
+    @property
+    def step_index(self) -> int:
+        return round(self.sim.time_s / self.params.control_period_s) if self.sim else 0
+
+    def _on_grid(self, msg: RebarGridMsg) -> None:
+        try:
+            grid = grid_from_msg(msg)
+            self.sim = RebarSim(self.robot, grid, self.params)
+        except (MessageError, ValueError) as exc:
+            self.get_logger().error(f"cannot build the world from the grid: {exc}")
+            return
+        self.get_logger().info(f"world built from grid '{grid.name}': {len(grid.bars)} bars, "
+                               f"{len(grid.obstacles)} obstacles; lockstep={self.lockstep}")
+        self._publish_state()
+
+    def _on_command(self, msg: JointCommandMsg) -> None:
+        if self.sim is None:
+            return
+        if self.lockstep and msg.step != self.step_index:
+            return  # a late command for an earlier step, or one from before a reset
+        try:
+            self.sim.set_command(command_from_msg(msg, self.robot.joint_names))
+        except (MessageError, ValueError) as exc:
+            self.get_logger().warning(f"rejected joint command: {exc}")
+            return
+        if self.lockstep:
+            self.sim.advance()
+            self._publish_state()
+
+    def _advance_real_time(self) -> None:
+        if self.sim is not None:
+            self.sim.advance()
+            self._publish_state()
+
+    def _republish(self) -> None:
+        if self.sim is not None:
+            self._publish_state()
+
+    def _publish_state(self) -> None:
+        sim = self.sim
+        self._clock_pub.publish(Clock(clock=stamp_msg(sim.time_s)))
+        if self.muted:
+            return
+        joints, imu, odom = sensor_messages(sim.read_sensors(), self.robot.joint_names, sim.grid.frame_id)
+        self._imu_pub.publish(imu)
+        self._odom_pub.publish(odom)
+        self._joint_pub.publish(joints)  # last: the controller ticks on it
+
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        if self.sim is None:
+            response.success, response.message = False, "no grid received yet on /rebar_grid"
+            return response
+        grid, start = self.sim.grid, self.sim.grid.start
+        try:
+            footholds = bar_stance_footholds(self.robot, grid, start.x, start.y, start.yaw)
+            q = stance_configuration(self.robot, grid, footholds, start.yaw)
+            where = "feet on " + ", ".join(f"{f.leg}: bar {f.bar_id}" for f in footholds)
+        except ValueError as exc:  # no bar under some foot: drop the nominal stance onto the mat
+            top = max(max(b.start[2], b.end[2]) + 0.5 * b.diameter_m for b in grid.bars)
+            q = self.robot.nominal_configuration(start.x, start.y, start.yaw, top)
+            where = f"nominal stance dropped onto the mat ({exc})"
+        self.sim.reset(q)
+        response.success = True
+        response.message = f"reset at the grid start ({start.x:.3f}, {start.y:.3f}), time 0: {where}"
+        self._publish_state()
+        return response
+
+    def _on_mute(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
+        self.muted = bool(request.data)
+        response.success, response.message = True, "sensors muted" if self.muted else "sensors publishing"
+        return response
+
+    def _on_push(self, msg: Float64MultiArray) -> None:
+        values = np.asarray(msg.data, dtype=float)
+        if self.sim is None or values.size != 4:
+            self.get_logger().warning(f"push needs [fx, fy, fz, duration_s] and a world, got {values.tolist()}")
+            return
+        try:
+            self.sim.push(values[:3], float(values[3]))
+        except ValueError as exc:
+            self.get_logger().warning(str(exc))
+            return
+        self.get_logger().info(f"push {values[:3].tolist()} N for {values[3]} s at t = {self.sim.time_s:.3f} s")
+
+
+def main(args: list[str] | None = None) -> None:
+    rclpy.init(args=args)
+    node = SimNode()
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,203 @@
+"""sim + controller nodes over DDS: lockstep stand-up, execute-trajectory action, stop, watchdog."""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rebar_msgs_py.action")
+
+from action_msgs.msg import GoalStatus
+from nav_msgs.msg import Odometry
+from rclpy.action import ActionClient
+from rebar_msgs_py.action import ExecuteTrajectory
+from rebar_msgs_py.msg import JointCommand
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import SetBool, Trigger
+
+from rebar_planner import harness as harness_module
+from rebar_planner.core.control.reference import stand_reference_from_state
+from rebar_planner.core.robot import RobotModel
+from rebar_planner.nodes.conversions import trajectory_to_msg
+from rebar_planner.nodes.qos import RELIABLE, SENSOR
+
+REPO = Path(__file__).resolve().parents[1]
+DOMAINS = range(130, 140)  # this suite's ROS_DOMAIN_IDs
+
+
+@pytest.fixture
+def nodes(tmp_path, monkeypatch):
+    """A harness in domain 130-139 running the source tree's sim and controller (python -m ...)."""
+    monkeypatch.setattr(harness_module, "DOMAIN_ID_RANGE", DOMAINS)
+    with harness_module.Harness(log_dir=tmp_path / "logs", env={"PYTHONPATH": str(REPO)}) as h:
+        assert h.domain_id in DOMAINS
+        yield h
+
+
+def _start(h, module: str, name: str, parameters: dict, ready_service: str):
+    command = [sys.executable, "-m", f"rebar_planner.nodes.{module}", "--ros-args", "-r", f"__node:={name}",
+               "--params-file", str(REPO / "config" / "params" / f"{module}.yaml")]
+    for key, value in parameters.items():
+        command += ["-p", harness_module.parameter_argument(key, value)]
+    return h.start_command(command, name, ready_service=ready_service, timeout_s=60.0)
+
+
+def _start_all(h, lockstep: bool, real_time_factor: float = 1.0) -> None:
+    h.start("grid_map", parameters={"grid_file": str(REPO / "config" / "grids" / "case1.yaml")},
+            ready_service="/grid_map/load_grid")
+    _start(h, "sim", "sim", {"lockstep": lockstep, "real_time_factor": real_time_factor}, "/sim/reset")
+    _start(h, "controller", "controller", {"use_sim_time": True}, "/stand")
+
+
+class Latest:
+    """Keeps the last message of a topic (and every one, when asked)."""
+
+    def __init__(self, h, msg_type, topic: str, qos, keep_all: bool = False) -> None:
+        self.msg, self.all = None, []
+        self.keep_all = keep_all
+        h.node.create_subscription(msg_type, topic, self._on, qos)
+
+    def _on(self, msg) -> None:
+        self.msg = msg
+        if self.keep_all:
+            self.all.append(msg)
+
+
+def _t(stamp) -> float:
+    return stamp.sec + 1e-9 * stamp.nanosec
+
+
+def _wait_sim_time(h, odom: Latest, t_s: float, timeout_s: float = 120.0) -> None:
+    h.spin_until(lambda: odom.msg is not None and _t(odom.msg.header.stamp) >= t_s, timeout_s,
+                 f"sim time {t_s} s")
+
+
+def _stand(h, timeout_s: float = 30.0) -> Trigger.Response:
+    """``/stand``, retried while the controller has not yet received its first state."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        response = h.call(Trigger, "/stand", Trigger.Request())
+        if response.success or time.monotonic() > deadline:
+            return response
+        retry_at = time.monotonic() + 0.2
+        h.spin_until(lambda at=retry_at: time.monotonic() > at, 5.0, "a stand retry")
+
+
+def _robot_state(robot: RobotModel, joints: JointState, odom: Odometry) -> np.ndarray:
+    order = [list(joints.name).index(n) for n in robot.joint_names]
+    p, o = odom.pose.pose.position, odom.pose.pose.orientation
+    return np.concatenate([[p.x, p.y, p.z, o.x, o.y, o.z, o.w], np.asarray(joints.position)[order]])
+
+
+@pytest.mark.slow
+def test_lockstep_stand_execute_and_stop(nodes):
+    h = nodes
+    _start_all(h, lockstep=True)
+    odom = Latest(h, Odometry, "/odom", SENSOR)
+    joints = Latest(h, JointState, "/joint_states", SENSOR)
+    commands = Latest(h, JointCommand, "/joint_command", RELIABLE, keep_all=True)
+    robot = RobotModel.from_yaml()
+    nominal = robot.nominal_base_height_m - robot.config.foot_radius_m  # base above the foot centres, m
+    assert h.call(Trigger, "/sim/reset", Trigger.Request()).success
+    _wait_sim_time(h, odom, 0.5)  # idle: damping only, the robot sags
+    q = _robot_state(robot, joints.msg, odom.msg)
+    sagged = q[2] - robot.foot_positions(q)[:, 2].mean()
+    assert sagged < nominal - 0.02
+    response = _stand(h)
+    assert response.success, response.message
+    _wait_sim_time(h, odom, 2.5)
+    q = _robot_state(robot, joints.msg, odom.msg)
+    feet = robot.foot_positions(q)
+    assert q[2] - feet[:, 2].mean() == pytest.approx(nominal, abs=0.01), (q[:3], feet)
+    # Lockstep: one command per control step, in order.
+    steps = [c.step for c in commands.all]
+    steps = steps[len(steps) - 1 - steps[::-1].index(0):]  # since the reset (the sim ran before it)
+    assert steps == sorted(steps) and steps[-1] >= 1200
+
+    # Execute a short hold-and-rise trajectory through the action.
+    trajectory = stand_reference_from_state(robot, q[:3] - np.array([0.0, 0.0, 0.03]), 0.0, feet)
+    client = ActionClient(h.node, ExecuteTrajectory, "/execute_trajectory")
+    assert client.wait_for_server(timeout_sec=20.0)
+    feedback = []
+    goal_future = client.send_goal_async(ExecuteTrajectory.Goal(trajectory=trajectory_to_msg(trajectory)),
+                                         feedback_callback=lambda f: feedback.append(f.feedback))
+    h.spin_until(goal_future.done, 30.0, "goal accepted")
+    goal = goal_future.result()
+    assert goal.accepted
+    result_future = goal.get_result_async()
+    h.spin_until(result_future.done, 120.0, "trajectory result")
+    result = result_future.result().result
+    assert result.success, result.message
+    assert result.base_position_rms < 0.02
+    assert feedback and max(f.time_from_start for f in feedback) > 1.0
+    assert all(f.base_position_error < 0.05 for f in feedback)
+
+    # A 30 N, 0.1 s push while standing: the base moves and comes back.
+    t_push = _t(odom.msg.header.stamp)
+    y_before = odom.msg.pose.pose.position.y
+    push_log = Latest(h, Odometry, "/odom", SENSOR, keep_all=True)
+    pusher = h.node.create_publisher(Float64MultiArray, "/sim/push", RELIABLE)
+    h.spin_until(lambda: pusher.get_subscription_count() > 0, 20.0, "push subscriber")
+    pusher.publish(Float64MultiArray(data=[0.0, 30.0, 0.0, 0.1]))
+    _wait_sim_time(h, odom, t_push + 1.5)
+    ys = [m.pose.pose.position.y - y_before for m in push_log.all]
+    assert max(ys) > 0.001  # it was pushed
+    assert abs(ys[-1]) < 0.005  # and recovered
+
+    # A bad trajectory is rejected, not a crash.
+    bad = trajectory_to_msg(trajectory)
+    bad.base_pose[3] = float("nan")
+    bad_future = client.send_goal_async(ExecuteTrajectory.Goal(trajectory=bad))
+    h.spin_until(bad_future.done, 30.0, "bad goal answered")
+    assert not bad_future.result().accepted
+
+    # A canceled goal ends as canceled, and the robot keeps standing (tracking, non-zero torques).
+    long_goal = client.send_goal_async(ExecuteTrajectory.Goal(trajectory=trajectory_to_msg(trajectory)))
+    h.spin_until(long_goal.done, 30.0, "second goal accepted")
+    handle = long_goal.result()
+    assert handle.accepted
+    _wait_sim_time(h, odom, _t(odom.msg.header.stamp) + 0.2)
+    cancel = handle.cancel_goal_async()
+    h.spin_until(cancel.done, 30.0, "cancel answered")
+    canceled = handle.get_result_async()
+    h.spin_until(canceled.done, 60.0, "canceled result")
+    assert canceled.result().status == GoalStatus.STATUS_CANCELED
+    count = len(commands.all)
+    h.spin_until(lambda: len(commands.all) > count + 5, 30.0, "commands after the cancel")
+    assert np.any(np.asarray(commands.all[-1].effort) != 0.0)
+
+    assert h.call(Trigger, "/stop", Trigger.Request()).success
+    count = len(commands.all)
+    h.spin_until(lambda: len(commands.all) > count + 5, 30.0, "commands after stop")
+    last = commands.all[-1]
+    assert np.all(np.asarray(last.effort) == 0.0) and np.all(np.asarray(last.kd) > 0.0)
+
+
+@pytest.mark.slow
+def test_watchdog_stops_within_50_ms_of_sim_time_when_the_state_goes_stale(nodes):
+    h = nodes
+    # Real time, slowed down so that the controller keeps up on a shared 2-core machine.
+    _start_all(h, lockstep=False, real_time_factor=0.05)
+    odom = Latest(h, Odometry, "/odom", SENSOR, keep_all=True)
+    commands = Latest(h, JointCommand, "/joint_command", RELIABLE, keep_all=True)
+    assert h.call(Trigger, "/sim/reset", Trigger.Request()).success
+    _wait_sim_time(h, odom, 0.05)
+    assert _stand(h).success
+    t_stand = _t(odom.msg.header.stamp)
+    _wait_sim_time(h, odom, 0.25)
+    assert h.call(SetBool, "/sim/mute_sensors", SetBool.Request(data=True)).success
+    t_mute = time.monotonic()
+    h.spin_until(lambda: time.monotonic() - t_mute > 2.0, 10.0, "a pause")
+    last_state = max(_t(m.header.stamp) for m in odom.all)
+    stops = [c for c in commands.all if _t(c.header.stamp) > t_stand and np.all(np.asarray(c.effort) == 0.0)]
+    late = [(_t(c.header.stamp), float(np.abs(c.effort).max())) for c in commands.all][-5:]
+    assert stops, f"no safe-stop command after the state went stale at {last_state}: {late}"
+    assert _t(stops[0].header.stamp) - last_state <= 0.05, (last_state, late)
+    assert np.all(np.asarray(stops[-1].kd) > 0.0)
+    tracking = [c for c in commands.all if _t(c.header.stamp) <= last_state]
+    assert any(np.any(np.asarray(c.effort) != 0.0) for c in tracking)  # it was tracking before
