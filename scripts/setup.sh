@@ -69,4 +69,13 @@ fi
 rm -rf "$BUILD/rebar_planner/build/lib"  # stale modules must not come back on the next build
 ln -sf "../lib/rebar_planner/rebar" "$VENV/bin/rebar"
 
+# 5. The TO's compiled stage functions (gcc, about a minute the first time; cached per robot
+#    under ~/.cache/rebar_planner/to, so later runs and every to_server start load them).
+log "building the trajectory-optimization functions (cached)"
+(cd "$BUILD" && "$PY" -c 'from rebar_planner.core.robot import RobotModel
+from rebar_planner.core.to.parameters import TOParameters
+from rebar_planner.core.to.transcription import TransitionProblem
+TransitionProblem(RobotModel.from_yaml(), TOParameters())') > "$BUILD/to_cache.log" 2>&1 \
+  || fail "building the TO functions failed, see $BUILD/to_cache.log"
+
 log "done: $VENV (ros2 run prefix); the command is $VENV/bin/rebar"

@@ -12,7 +12,7 @@
     # mean penalty an RBF weight is measured against before any attempt (eq. 12)
     initial_mean_penalty: 0.5
     # prior of D: "uniform" (uniform_prior everywhere) or "obstacle" (proximity to obstacles)
-    prior: uniform
+    prior: obstacle              # the paper: a uniform prior found no path in 500 trials, this one did
     uniform_prior: 0.01
     obstacle_prior_scale: 0.5
     obstacle_prior_range_m: 0.10

@@ -21,7 +21,7 @@
       distinct_stance_bars: true   # a landing foot does not share a bar with the other stance feet
       max_com_step_m: 0.15         # a transition moves the nominal CoM at most this far
     search:
-      w_D: 1.0                     # experience distribution weight
+      w_D: 0.2                     # experience distribution weight (ours: D reaches ~1 after failures)
       w_d: 1.0                     # CoM distance weight, per m
       w_tau: 1.0                   # torso path deviation weight, per m
       heuristic_weight: 2.5        # epsilon: lead cost <= epsilon * optimal; 1.0 = exact A* (slow on full grids)

@@ -1,0 +1,43 @@
+# to_server: whole-body TO of one mode transition (paper section IV-C, eq. 9-10).
+# Defaults are the paper's values where it gives them (T = 0.5 s, N = 50, 250 iterations).
+/**:
+  ros__parameters:
+    service_name: solve_transition   # relative: remap or set per process (several may run)
+    robot_file: ""                   # empty: config/robot/go1.yaml
+    solver: ipopt                    # sqp | ipopt | fatrop
+    hessian: gauss-newton            # gauss-newton | exact (exact: interpreted, slow)
+    horizon_s: 0.5                   # T
+    knots: 50                        # N
+    max_iterations: 250              # in all, over every attempt and clearance round
+    attempts: 3                      # sampled target configurations tried before giving up
+    attempt_iterations: 60           # budget of each attempt but the last
+    friction_coefficient: 0.5        # mu
+    gravity_mps2: 9.81
+    swing_apex_height_m: 0.08
+    clearance_slots: 4
+    clearance_activation_m: 0.15
+    clearance_rounds: 2
+    cost_max: 10000.0                # J_max
+    tolerance: 1.0e-6
+    dual_tolerance: 1.0e-2
+    weight_momentum: 0.1
+    weight_base_position: 1.0
+    weight_base_orientation: 1.0
+    weight_joints: 0.1
+    weight_coparameter: 1.0
+    weight_force: 1.0e-5
+    weight_joint_velocity: 1.0e-3
+    terminal_weight_factor: 10.0
+    terminal_weight_momentum: 10.0
+    projection:
+      max_iterations: 60
+      damping: 1.0e-4
+      max_step: 0.2
+      tolerance_m: 1.0e-7
+      sample_base_xy_std_m: 0.02
+      sample_base_height_std_m: 0.01
+      sample_base_angle_std_rad: 0.03
+      sample_joint_std_rad: 0.05
+      min_base_height_m: 0.18
+      max_base_height_m: 0.40
+      max_tilt_rad: 0.35

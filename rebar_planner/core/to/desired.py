@@ -1,0 +1,157 @@
+"""The TO's reference x_des (paper section IV-C): contact projection, then swing-foot splines.
+
+A sampled configuration is projected onto the source mode (stance feet on their bar
+points, the swing foot at its lift-off point) and onto the destination mode (the landing
+foot anywhere on its bar). Between them the swing foot follows a cubic spline from
+lift-off to landing over an apex; the rest of the body is interpolated and each knot is
+pulled back onto its contacts, which gives a kinematically consistent x_des.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from rebar_planner.core.grid import RebarGrid
+from rebar_planner.core.modes import Mode
+from rebar_planner.core.projection import (
+    BarConstraint,
+    ProjectionParameters,
+    nominal_base_pose,
+    project_to_contacts,
+    sample_configuration,
+)
+from rebar_planner.core.robot import RobotModel
+
+
+@dataclass
+class TransitionGeometry:
+    """Which feet do what in one transition, with their foot-frame targets (m)."""
+
+    swing_leg: str
+    stance_legs: tuple[str, ...]
+    stance_targets: np.ndarray  # (3, 3)
+    landing_bar_id: int
+    landing_start: np.ndarray  # foot-frame target at chi = 0 on the landing bar
+    landing_end: np.ndarray  # ... at chi = 1
+    landing_guess: float  # the destination mode's coparameter of the landing foot
+
+    def landing_target(self, chi: float) -> np.ndarray:
+        return self.landing_start + chi * (self.landing_end - self.landing_start)
+
+
+@dataclass
+class DesiredTrajectory:
+    """x_des as configurations (N+1, nq) and momenta (N+1, 6), the spline and the projections' outcome."""
+
+    success: bool
+    message: str
+    configurations: np.ndarray | None = None
+    momenta: np.ndarray | None = None
+    swing_path: np.ndarray | None = None  # (N+1, 3)
+    landing_coparameter: float = float("nan")
+    initial_configuration: np.ndarray | None = None
+
+
+def transition_geometry(robot: RobotModel, grid: RebarGrid, source: Mode, destination: Mode) -> TransitionGeometry:
+    """Stance targets of the source mode and the landing segment of the swing foot."""
+    swing = source.family.swing_leg
+    targets = np.array([
+        robot.foot_target_above_bar(grid.point_on_bar(bar_id, chi), grid.bar(bar_id).diameter_m)
+        for (_, bar_id), chi in zip(source.family.stance, source.coparameters, strict=True)
+    ])
+    bar_id = destination.family.bar_of(swing)
+    bar = grid.bar(bar_id)
+    return TransitionGeometry(
+        swing_leg=swing, stance_legs=source.family.stance_legs, stance_targets=targets, landing_bar_id=bar_id,
+        landing_start=robot.foot_target_above_bar(bar.start, bar.diameter_m),
+        landing_end=robot.foot_target_above_bar(bar.end, bar.diameter_m),
+        landing_guess=destination.coparameter_of(swing))
+
+
+def swing_spline(lift_off: np.ndarray, landing: np.ndarray, apex_height_m: float, knots: int) -> np.ndarray:
+    """Cubic swing-foot path (knots+1, 3): smooth-step in the plane, up to an apex and down in z."""
+    s = np.linspace(0.0, 1.0, knots + 1)
+    blend = 3.0 * s ** 2 - 2.0 * s ** 3
+    path = lift_off + blend[:, None] * (landing - lift_off)
+    apex = max(lift_off[2], landing[2]) + apex_height_m
+    up, down = np.clip(2.0 * s, 0.0, 1.0), np.clip(2.0 * s - 1.0, 0.0, 1.0)
+    z_up = lift_off[2] + (3.0 * up ** 2 - 2.0 * up ** 3) * (apex - lift_off[2])
+    z_down = apex + (3.0 * down ** 2 - 2.0 * down ** 3) * (landing[2] - apex)
+    path[:, 2] = np.where(s <= 0.5, z_up, z_down)
+    return path
+
+
+def default_lift_off(robot: RobotModel, grid: RebarGrid, geometry: TransitionGeometry) -> np.ndarray:
+    """Where the swing foot stands when no initial state is given: the bar point nearest to the
+    mirror image of its landing point about its nominal position (a step of the same length)."""
+    legs = list(robot.legs)
+    feet = np.zeros((4, 3))
+    for leg, target in zip(geometry.stance_legs, geometry.stance_targets, strict=True):
+        feet[legs.index(leg)] = target
+    landing = geometry.landing_target(geometry.landing_guess)
+    feet[legs.index(geometry.swing_leg)] = landing
+    base, yaw = nominal_base_pose(robot, feet)
+    q = robot.configuration(base, yaw)
+    nominal = robot.foot_positions(q)[legs.index(geometry.swing_leg)]
+    nearest = grid.nearest_bar_point(2.0 * nominal - landing)
+    return robot.foot_target_above_bar(nearest.point, grid.bar(nearest.bar_id).diameter_m)
+
+
+def desired_trajectory(robot: RobotModel, grid: RebarGrid, geometry: TransitionGeometry,
+                       initial_configuration: np.ndarray | None, knots: int, dt_s: float, apex_height_m: float,
+                       rng: np.random.Generator, params: ProjectionParameters) -> DesiredTrajectory:
+    """Project sampled configurations onto both modes and build x_des between them."""
+    legs = list(robot.legs)
+    swing = legs.index(geometry.swing_leg)
+    fixed = dict(zip(geometry.stance_legs, geometry.stance_targets, strict=True))
+    if initial_configuration is None:
+        lift_off = default_lift_off(robot, grid, geometry)
+    else:
+        lift_off = robot.foot_positions(initial_configuration)[swing]
+
+    feet = np.zeros((4, 3))
+    for leg, target in fixed.items():
+        feet[legs.index(leg)] = target
+    feet[swing] = lift_off
+    base, yaw = nominal_base_pose(robot, feet)
+    source = project_to_contacts(robot, sample_configuration(robot, rng, base, yaw, params),
+                                 {**fixed, geometry.swing_leg: lift_off}, None, params)
+    if not source.success:
+        return DesiredTrajectory(False, f"source mode: {source.message}")
+
+    feet[swing] = geometry.landing_target(geometry.landing_guess)
+    base, yaw = nominal_base_pose(robot, feet)
+    on_bar = BarConstraint(geometry.swing_leg, geometry.landing_start, geometry.landing_end, geometry.landing_guess)
+    destination = project_to_contacts(robot, sample_configuration(robot, rng, base, yaw, params), fixed, on_bar,
+                                      params)
+    if not destination.success:
+        return DesiredTrajectory(False, f"destination mode: {destination.message}")
+    chi = float(destination.coparameter)
+
+    q_start = source.configuration if initial_configuration is None else np.asarray(initial_configuration, float)
+    path = swing_spline(lift_off, geometry.landing_target(chi), apex_height_m, knots)
+    interp = ProjectionParameters(**{**params.__dict__, "max_iterations": 15, "tolerance_m": 1e-6})
+    qs = [q_start]
+    for k in range(1, knots + 1):
+        s = k / knots
+        blend = 3.0 * s ** 2 - 2.0 * s ** 3
+        guess = pin.interpolate(robot.model, q_start, destination.configuration, blend)
+        guess[7:] = 0.5 * (guess[7:] + qs[-1][7:])  # keep the previous knot's leg posture as a seed
+        knot = project_to_contacts(robot, guess, {**fixed, geometry.swing_leg: path[k]}, None, interp)
+        qs.append(knot.configuration)
+    qs = np.array(qs)
+    momenta = centroidal_momenta(robot, qs, dt_s)
+    return DesiredTrajectory(True, "projected", qs, momenta, path, chi, q_start)
+
+
+def centroidal_momenta(robot: RobotModel, configurations: np.ndarray, dt_s: float) -> np.ndarray:
+    """h = A(q) v at each knot with v from finite differences of the configurations (last repeats)."""
+    out = np.zeros((len(configurations), 6))
+    for k in range(len(configurations) - 1):
+        v = pin.difference(robot.model, configurations[k], configurations[k + 1]) / dt_s
+        out[k] = pin.computeCentroidalMap(robot.model, robot.data, configurations[k]) @ v
+    out[-1] = 0.0
+    return out

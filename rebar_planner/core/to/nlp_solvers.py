@@ -1,0 +1,99 @@
+"""casadi NLP solvers for the transition TO: ipopt, SQP (sqpmethod + OSQP) and fatrop.
+
+Each method gets one casadi solver per iteration budget, built on first use from the
+``TransitionProblem``'s NLP. With the compiled (first-order) stage functions the Hessian
+is Gauss-Newton: the cost's constant Hessian, passed as ``hess_lag``; ipopt then stops at
+a feasible point whose cost has settled (its acceptable-level test), since the duals
+converge slowly without constraint curvature.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+import casadi as cs
+import numpy as np
+
+from rebar_planner.core.to.transcription import TransitionProblem
+
+
+@dataclass
+class NlpOutcome:
+    """What one NLP solve returned."""
+
+    converged: bool
+    status: str
+    w: np.ndarray
+    cost: float
+    iterations: int
+    lam_x: np.ndarray | None = None
+    lam_g: np.ndarray | None = None
+
+
+class NlpSolvers:
+    """Builds and caches casadi solvers for one problem."""
+
+    def __init__(self, problem: TransitionProblem) -> None:
+        self.problem = problem
+        self._solvers: dict[tuple[str, int], cs.Function] = {}
+
+    def options(self, method: str, max_iterations: int) -> tuple[str, dict]:
+        tol = self.problem.params.tolerance
+        common = {"print_time": bool(os.environ.get("REBAR_TO_PRINT_LEVEL")), "calc_lam_p": False}
+        gauss_newton = self.problem.params.hessian == "gauss-newton"
+        dual_tol = self.problem.params.dual_tolerance
+        if method == "ipopt":
+            if gauss_newton:
+                common["hess_lag"] = self.problem.gauss_newton_hessian(upper_triangular=True)
+            return "ipopt", {**common, "ipopt": {
+                "max_iter": max_iterations, "print_level": int(os.environ.get("REBAR_TO_PRINT_LEVEL", "0")),
+                "sb": "yes", "tol": dual_tol,
+                "dual_inf_tol": dual_tol, "compl_inf_tol": 1e-4, "constr_viol_tol": tol,
+                # Gauss-Newton is slow in the duals: accept a feasible point whose cost has settled.
+                "acceptable_iter": 3, "acceptable_tol": 1e6, "acceptable_dual_inf_tol": 1e10,
+                "acceptable_constr_viol_tol": tol, "acceptable_compl_inf_tol": 1e-3,
+                "acceptable_obj_change_tol": 1e-5, "mu_strategy": "adaptive",
+                "warm_start_init_point": "yes", "warm_start_bound_push": 1e-6, "warm_start_mult_bound_push": 1e-6,
+                "mu_init": 1e-3}}
+        if method == "sqp":
+            if gauss_newton:
+                common["hess_lag"] = self.problem.gauss_newton_hessian(upper_triangular=False)
+            # OSQP was the fastest of casadi's QP plugins on this QP (proxqp about 10x slower).
+            return "sqpmethod", {**common, "max_iter": max_iterations, "print_header": False, "print_iteration": False,
+                                 "print_status": False, "tol_pr": tol, "tol_du": dual_tol, "min_step_size": 1e-12,
+                                 "qpsol": "osqp",
+                                 "qpsol_options": {"error_on_fail": False, "print_time": False,
+                                                   "warm_start_primal": True, "warm_start_dual": True,
+                                                   "osqp": {"eps_abs": 1e-6, "eps_rel": 1e-6, "max_iter": 4000,
+                                                            "polish": True, "verbose": False}}}
+        if method == "fatrop":
+            if self.problem.compiled is not None:
+                raise ValueError("solver 'fatrop' needs the Lagrangian Hessian, which casadi cannot form from the "
+                                 "compiled first-order stage functions (its fatrop plugin takes no hess_lag); use "
+                                 "ipopt or sqp, or run with REBAR_TO_NO_COMPILE=1 (interpreted, slow)")
+            return "fatrop", {**common, "structure_detection": "auto", "expand": False,
+                              "fatrop": {"max_iter": max_iterations, "print_level": 0, "tol": tol}}
+        raise ValueError(f"unknown solver {method!r}; expected sqp, ipopt or fatrop")
+
+    def solver(self, method: str, max_iterations: int) -> cs.Function:
+        key = (method, max_iterations)
+        if key not in self._solvers:
+            plugin, opts = self.options(method, max_iterations)
+            self._solvers[key] = cs.nlpsol(f"to_{method}", plugin, self.problem.nlp, opts)
+        return self._solvers[key]
+
+    def solve(self, method: str, w0: np.ndarray, p: np.ndarray,
+              bounds: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray], max_iterations: int,
+              previous: NlpOutcome | None = None) -> NlpOutcome:
+        """Solve from ``w0``; ``previous`` (same problem) also warm-starts the multipliers."""
+        lbw, ubw, lbg, ubg = bounds
+        solver = self.solver(method, max_iterations)
+        args = {"x0": np.clip(w0, lbw, ubw), "p": p, "lbx": lbw, "ubx": ubw, "lbg": lbg, "ubg": ubg}
+        if previous is not None and previous.lam_g is not None:
+            args.update(lam_x0=previous.lam_x, lam_g0=previous.lam_g)
+        sol = solver(**args)
+        stats = solver.stats()
+        return NlpOutcome(bool(stats.get("success", False)), str(stats.get("return_status", "")),
+                          np.array(sol["x"]).ravel(), float(sol["f"]), int(stats.get("iter_count", 0)),
+                          np.array(sol["lam_x"]).ravel(), np.array(sol["lam_g"]).ravel())

@@ -1,0 +1,85 @@
+"""Parameters of the whole-body TO of one mode transition (paper section IV-C, eq. 9).
+
+Defaults are the paper's values where it gives them (T = 0.5 s, N = 50, at most 250
+iterations); weights, friction and clearance settings are ours. Loadable from the
+``to_server`` YAML file (``/**: ros__parameters: to: ...``) or a plain mapping.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+SOLVERS = ("sqp", "ipopt", "fatrop")
+
+
+@dataclass(frozen=True)
+class TOParameters:
+    """Horizon, model, cost weights of eq. 9, solver choice and acceptance thresholds."""
+
+    horizon_s: float = 0.5  # T
+    knots: int = 50  # N
+    max_iterations: int = 250  # in all, over every attempt and clearance round
+    attempts: int = 3  # sampled target configurations tried before giving up
+    attempt_iterations: int = 60  # iteration budget of each attempt but the last
+    friction_coefficient: float = 0.5  # mu; the pyramid is inscribed in the cone
+    gravity_mps2: float = 9.81
+    swing_apex_height_m: float = 0.08  # spline apex above the higher of lift-off and landing
+    clearance_slots: int = 4  # supporting half-spaces per knot for the swing foot
+    clearance_activation_m: float = 0.15  # objects farther than this from the swing foot are skipped
+    clearance_rounds: int = 2  # re-linearisations of the clearance constraints
+    cost_max: float = 1.0e4  # J_max: a larger optimal cost is reported COST_ABOVE_MAX
+    solver: str = "ipopt"  # sqp | ipopt | fatrop
+    hessian_regularization: float = 0.0  # added to the Gauss-Newton Hessian's diagonal
+    hessian: str = "gauss-newton"  # gauss-newton | exact (exact needs the interpreted functions)
+    tolerance: float = 1e-6  # NLP primal feasibility tolerance
+    dual_tolerance: float = 1e-2  # stationarity tolerance (Gauss-Newton converges slowly in the duals)
+    # Weights of eq. 9 (diagonal Q, R, Q_f), per state / input block.
+    weight_momentum: float = 0.1
+    weight_base_position: float = 1.0
+    weight_base_orientation: float = 1.0
+    weight_joints: float = 0.1
+    weight_coparameter: float = 1.0
+    weight_force: float = 1e-5
+    weight_joint_velocity: float = 1e-3
+    terminal_weight_factor: float = 10.0  # Q_f = factor * Q
+    terminal_weight_momentum: float = 10.0  # Q_f on h, so that a transition ends near rest
+
+    def __post_init__(self) -> None:
+        if self.solver not in SOLVERS:
+            raise ValueError(f"solver {self.solver!r} is not one of {SOLVERS}")
+        if self.hessian not in ("exact", "gauss-newton"):
+            raise ValueError(f"hessian {self.hessian!r} is not 'exact' or 'gauss-newton'")
+        if self.knots < 2 or not self.horizon_s > 0.0:
+            raise ValueError(f"bad horizon: knots {self.knots}, horizon_s {self.horizon_s}")
+        if self.clearance_slots < 1:
+            raise ValueError(f"clearance_slots must be >= 1, got {self.clearance_slots}")
+
+    @property
+    def dt_s(self) -> float:
+        return self.horizon_s / self.knots
+
+    def replace(self, **changes: Any) -> TOParameters:
+        data = {f.name: getattr(self, f.name) for f in fields(self)}
+        data.update(changes)
+        return TOParameters(**data)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], strict: bool = True) -> TOParameters:
+        """Build from a mapping; ``strict`` rejects keys that are not TO parameters."""
+        known = {f.name for f in fields(cls)}
+        unknown = set(data) - known
+        if unknown and strict:
+            raise ValueError(f"unknown TO parameter(s) {sorted(unknown)}")
+        return cls(**{k: type(getattr(cls, k))(v) for k, v in data.items() if k in known})
+
+    @classmethod
+    def from_yaml(cls, path: str | Path) -> TOParameters:
+        """Read the TO parameters of a ROS parameter file (``/**: ros__parameters:``) or a plain mapping."""
+        data = yaml.safe_load(Path(path).read_text()) or {}
+        if "/**" in data:
+            data = data["/**"].get("ros__parameters", {})
+        return cls.from_dict(data, strict=False)

@@ -1,0 +1,224 @@
+"""Multiple-shooting transcription of the transition TO (paper eq. 9 and 10) into a casadi NLP.
+
+Built once per robot and parameter set (a ``TransitionProblem``); each solve only changes
+numeric parameters (x_des, footholds, landing bar, clearance half-spaces) and bounds
+(x0, which foot swings). Per-stage functions are SX, mapped over the horizon; the NLP is
+MX with decision variables interleaved stage by stage ``[x0, u0, x1, ..., xN]``, as fatrop
+needs. State ``x = [h (6), p_b (3), euler_zyx (3), q_j (nj), chi (1)]``, input
+``u = [f (4 x 3), v_j (nj)]``; the landing coparameter chi rides in the state (chi' = 0).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as cs
+import numpy as np
+
+from rebar_planner.core.robot import RobotModel
+from rebar_planner.core.to.compile import compile_functions
+from rebar_planner.core.to.parameters import TOParameters
+from rebar_planner.core.to.symbolic import SymbolicRobot, euler_rate_matrix
+
+N_LEGS = 4
+
+
+@dataclass(frozen=True)
+class StateLayout:
+    """Index ranges of the TO state and input vectors."""
+
+    nj: int
+
+    @property
+    def nx(self) -> int:
+        return 6 + 6 + self.nj + 1
+
+    @property
+    def nu(self) -> int:
+        return 3 * N_LEGS + self.nj
+
+    momentum = slice(0, 6)
+    base_position = slice(6, 9)
+    base_euler = slice(9, 12)
+
+    @property
+    def joints(self) -> slice:
+        return slice(12, 12 + self.nj)
+
+    @property
+    def coparameter(self) -> int:
+        return 12 + self.nj
+
+    forces = slice(0, 3 * N_LEGS)
+
+    @property
+    def joint_velocities(self) -> slice:
+        return slice(3 * N_LEGS, 3 * N_LEGS + self.nj)
+
+
+class TransitionProblem:
+    """The NLP of eq. 9 for one robot: expression graphs built once, reused by every solve."""
+
+    def __init__(self, robot: RobotModel, params: TOParameters, symbolic: SymbolicRobot | None = None) -> None:
+        self.robot = robot
+        self.params = params
+        self.sym = symbolic if symbolic is not None else SymbolicRobot(robot)
+        self.layout = StateLayout(robot.nj)
+        self.N, self.M = params.knots, params.clearance_slots
+        nx, nu = self.layout.nx, self.layout.nu
+        # Global parameters: Q, R, Q_f, stance selection S (3x4), swing selector s (4),
+        # stance foot targets (3x3), landing segment ends a, b.
+        self.n_global = 2 * nx + nu + 12 + 4 + 9 + 6
+        self.stage_fn, self.knot_fn, self.terminal_fn = self._stage_functions()
+        self.compiled = compile_functions([self.stage_fn, self.knot_fn, self.terminal_fn], robot.config.name)
+        if self.compiled is not None:
+            self.stage_fn, self.knot_fn, self.terminal_fn = self.compiled
+        self.nlp = self._build_nlp()
+
+    # --- per-stage functions -------------------------------------------------------------
+
+    def _split_global(self, gp: cs.SX) -> dict[str, cs.SX]:
+        nx, nu = self.layout.nx, self.layout.nu
+        sizes = {"Q": nx, "R": nu, "Qf": nx, "S": 12, "s": 4, "targets": 9, "a": 3, "b": 3}
+        out, i = {}, 0
+        for name, n in sizes.items():
+            out[name] = gp[i:i + n]
+            i += n
+        out["S"] = cs.reshape(out["S"], 3, N_LEGS)  # column-major: S[:, l] selects leg l
+        out["targets"] = cs.reshape(out["targets"], 3, 3)  # column j: target of stance foot j
+        return out
+
+    def _stage_functions(self) -> tuple[cs.Function, cs.Function, cs.Function]:
+        L, p = self.layout, self.params
+        x, u = cs.SX.sym("x", L.nx), cs.SX.sym("u", L.nu)
+        gp = cs.SX.sym("gp", self.n_global)
+        planes = cs.SX.sym("planes", 4 * self.M)
+        g = self._split_global(gp)
+        h, pb, e, qj = x[L.momentum], x[L.base_position], x[L.base_euler], x[L.joints]
+        f, vj = cs.reshape(u[L.forces], 3, N_LEGS), u[L.joint_velocities]
+        feet = self.sym.feet(pb, e, qj).T  # (3, 4) foot-sphere centres
+        contacts = feet - cs.DM([0.0, 0.0, self.robot.config.foot_radius_m]) @ cs.DM.ones(1, N_LEGS)
+        com = self.sym.com(pb, e, qj)
+        mass = self.sym.mass_kg
+        h_dot = cs.vertcat(
+            cs.sum2(f) + mass * cs.DM([0.0, 0.0, -p.gravity_mps2]),
+            sum(cs.cross(contacts[:, leg] - com, f[:, leg]) for leg in range(N_LEGS)),
+        )
+        p_dot, omega = self.sym.base_velocity(pb, e, qj, h, vj)
+        e_dot = cs.solve(euler_rate_matrix(e), omega)
+        x_dot = cs.vertcat(h_dot, p_dot, e_dot, vj, 0.0)
+        x_next = x + p.dt_s * x_dot
+        mu = p.friction_coefficient / np.sqrt(2.0)  # pyramid inscribed in the cone
+        f_stance = f @ g["S"].T  # (3, 3): column j = force of stance foot j
+        friction = cs.vertcat(*[
+            cs.vertcat(mu * f_stance[2, j] - f_stance[0, j], mu * f_stance[2, j] + f_stance[0, j],
+                       mu * f_stance[2, j] - f_stance[1, j], mu * f_stance[2, j] + f_stance[1, j])
+            for j in range(3)
+        ])
+        opts = {"cse": True, "is_diff_in": [True, True, False]}
+        stage = cs.Function("to_stage", [x, u, gp], [x_next, friction], ["x", "u", "gp"], ["x_next", "friction"],
+                            opts)
+        swing = feet @ g["s"]
+        stance = cs.vec(feet @ g["S"].T - g["targets"])
+        plane_mat = cs.reshape(planes, 4, self.M)
+        clearance = (swing.T @ plane_mat[:3, :]).T - plane_mat[3, :].T
+        knot = cs.Function("to_knot", [x, planes, gp], [stance, clearance],
+                           ["x", "planes", "gp"], ["stance", "clearance"], opts)
+        chi = x[L.coparameter]
+        landing = swing - (g["a"] + chi * (g["b"] - g["a"]))
+        terminal = cs.Function("to_terminal", [x, gp], [landing], ["x", "gp"], ["landing"],
+                               {"cse": True, "is_diff_in": [True, False]})
+        return stage, knot, terminal
+
+    # --- the NLP --------------------------------------------------------------------------
+
+    def _build_nlp(self) -> dict[str, cs.MX]:
+        L, N, M = self.layout, self.N, self.M
+        nx, nu = L.nx, L.nu
+        X = [cs.MX.sym(f"x{k}", nx) for k in range(N + 1)]
+        U = [cs.MX.sym(f"u{k}", nu) for k in range(N)]
+        XDES = cs.MX.sym("xdes", nx, N + 1)
+        PLANES = cs.MX.sym("planes", 4 * M, N + 1)
+        GP = cs.MX.sym("gp", self.n_global)
+        Xs, Us = cs.horzcat(*X[:N]), cs.horzcat(*U)
+        x_next, friction = self.stage_fn.map(N, "serial")(Xs, Us, GP)
+        stance, clearance = self.knot_fn.map(N, "serial")(cs.horzcat(*X[1:]), PLANES[:, 1:], GP)
+        landing = self.terminal_fn(X[N], GP)
+        weights = self._weights(GP)
+        cost = (cs.sum2(weights["Q"].T @ (Xs - XDES[:, :N]) ** 2) + cs.sum2(weights["R"].T @ Us ** 2)
+                + weights["Qf"].T @ (X[N] - XDES[:, N]) ** 2)
+        w, g = [], []
+        self.g_kinds: list[tuple[str, int]] = []  # (kind, size) in constraint order
+        for k in range(N):
+            w += [X[k], U[k]]
+            if k > 0:
+                g += [stance[:, k - 1], clearance[:, k - 1]]
+                self.g_kinds += [("stance", 9), ("clearance", M)]
+            g += [friction[:, k], X[k + 1] - x_next[:, k]]
+            self.g_kinds += [("friction", 12), ("dynamics", nx)]
+        w.append(X[N])
+        g += [stance[:, N - 1], clearance[:, N - 1], landing]
+        self.g_kinds += [("stance", 9), ("clearance", M), ("landing", 3)]
+        self.n_w = N * (nx + nu) + nx
+        self.p_sizes = (nx * (N + 1), 4 * M * (N + 1), self.n_global)
+        self._gp_symbol = GP
+        self.w_symbol = cs.vertcat(*w)
+        self.p_symbol = cs.vertcat(cs.vec(XDES), cs.vec(PLANES), GP)
+        return {"x": self.w_symbol, "p": self.p_symbol, "f": cost, "g": cs.vertcat(*g)}
+
+    def _weights(self, gp) -> dict:
+        nx, nu = self.layout.nx, self.layout.nu
+        return {"Q": gp[0:nx], "R": gp[nx:nx + nu], "Qf": gp[nx + nu:2 * nx + nu]}
+
+    def gauss_newton_hessian(self, upper_triangular: bool) -> cs.Function:
+        """The cost's Hessian (constant: eq. 9 is a weighted sum of squares), constraint curvature dropped."""
+        weights = self._weights(self._gp_symbol)
+        N = self.N
+        diag = cs.vertcat(*([weights["Q"], weights["R"]] * N), weights["Qf"])
+        lam_f, lam_g = cs.MX.sym("lam_f"), cs.MX.sym("lam_g", self.nlp["g"].shape[0])
+        # A proximal term keeps the steps short where the cost is flat (forces): a damped Gauss-Newton.
+        H = cs.diag(2.0 * lam_f * diag + self.params.hessian_regularization)
+        name = "triu_hess_gamma_x_x" if upper_triangular else "hess_gamma_x_x"
+        return cs.Function("to_gauss_newton", [self.w_symbol, self.p_symbol, lam_f, lam_g], [H],
+                           ["x", "p", "lam_f", "lam_g"], [name])
+
+    # --- numeric helpers ------------------------------------------------------------------
+
+    def constraint_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Bounds on g: equalities (dynamics, stance, landing) and ``>= 0`` (friction, clearance)."""
+        lbg, ubg = [], []
+        for kind, size in self.g_kinds:
+            lbg.append(np.zeros(size))
+            ubg.append(np.zeros(size) if kind in ("dynamics", "stance", "landing") else np.full(size, np.inf))
+        return np.concatenate(lbg), np.concatenate(ubg)
+
+    def pack(self, xs: np.ndarray, us: np.ndarray) -> np.ndarray:
+        """Decision vector from states (N+1, nx) and inputs (N, nu)."""
+        parts = []
+        for k in range(self.N):
+            parts += [xs[k], us[k]]
+        parts.append(xs[self.N])
+        return np.concatenate(parts)
+
+    def unpack(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """States (N+1, nx) and inputs (N, nu) from a decision vector."""
+        nx, nu = self.layout.nx, self.layout.nu
+        w = np.asarray(w, dtype=float).ravel()
+        stride = nx + nu
+        xs = np.array([w[k * stride:k * stride + nx] for k in range(self.N + 1)])
+        us = np.array([w[k * stride + nx:(k + 1) * stride] for k in range(self.N)])
+        return xs, us
+
+    def parameter_vector(self, xdes: np.ndarray, planes: np.ndarray, stance_legs: list[int], swing_leg: int,
+                         stance_targets: np.ndarray, landing_start: np.ndarray, landing_end: np.ndarray,
+                         weights: tuple[np.ndarray, np.ndarray, np.ndarray]) -> np.ndarray:
+        """The NLP's numeric parameters; ``planes`` is (N+1, M, 4), targets (3, 3) foot-frame, m."""
+        S = np.zeros((3, N_LEGS))
+        S[np.arange(3), stance_legs] = 1.0
+        s = np.zeros(N_LEGS)
+        s[swing_leg] = 1.0
+        Q, R, Qf = weights
+        # casadi reshapes column-major: S[:, l] is leg l; knot k's columns are xdes[k], planes[k].
+        gp = np.concatenate([Q, R, Qf, S.ravel(order="F"), s, np.asarray(stance_targets, dtype=float).ravel(),
+                             landing_start, landing_end])
+        return np.concatenate([np.asarray(xdes, dtype=float).ravel(), np.asarray(planes, dtype=float).ravel(), gp])

@@ -1,0 +1,136 @@
+"""to_server node: whole-body TO of one mode transition as a service (paper section IV-C).
+
+Subscribes to ``/rebar_grid`` (latched) and serves rebar_msgs_py/srv/SolveTransition on
+the service named by the parameter ``service_name`` (default ``solve_transition``). Several
+servers may run at once under different node names (``--ros-args -r __node:=...``). A bad
+request (NaN, unknown bar, grid fingerprint mismatch, inconsistent modes) is answered with
+status INVALID_REQUEST and the reason; it never stops the server.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import fields
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rebar_msgs_py.msg import Foothold as FootholdMsg
+from rebar_msgs_py.msg import RebarGrid as RebarGridMsg
+from rebar_msgs_py.srv import SolveTransition
+
+from rebar_planner.core.grid import RebarGrid
+from rebar_planner.core.projection import ProjectionParameters
+from rebar_planner.core.robot import RobotModel
+from rebar_planner.core.to.parameters import TOParameters
+from rebar_planner.core.to.solve import INVALID_REQUEST, SOLVER_FAILURE, TransitionResult, TransitionSolver
+from rebar_planner.nodes.conversions import (
+    MessageError,
+    grid_from_msg,
+    mode_from_msg,
+    point_msg,
+    trajectory_to_msg,
+)
+from rebar_planner.nodes.qos import LATCHED
+
+
+class ToServerNode(Node):
+    """Answers SolveTransition requests on the latest grid with one TransitionSolver."""
+
+    def __init__(self) -> None:
+        super().__init__("to_server")
+        self.declare_parameter("service_name", "solve_transition")
+        self.declare_parameter("robot_file", "")
+        for f in fields(TOParameters):
+            self.declare_parameter(f.name, getattr(TOParameters, f.name))
+        for f in fields(ProjectionParameters):
+            self.declare_parameter(f"projection.{f.name}", getattr(ProjectionParameters, f.name))
+        to_params = TOParameters(**{f.name: self.get_parameter(f.name).value for f in fields(TOParameters)})
+        projection = ProjectionParameters(**{f.name: self.get_parameter(f"projection.{f.name}").value
+                                             for f in fields(ProjectionParameters)})
+        robot_file = self.get_parameter("robot_file").value or None  # None: the shipped Go1
+        started = time.perf_counter()
+        self.solver = TransitionSolver(RobotModel.from_yaml(robot_file), to_params, projection)
+        self.get_logger().info(f"TO problem ready in {time.perf_counter() - started:.1f} s "
+                               f"(solver {to_params.solver}, N = {to_params.knots}, T = {to_params.horizon_s} s)")
+        self.grid: RebarGrid | None = None
+        self.grid_fingerprint = ""
+        self.create_subscription(RebarGridMsg, "/rebar_grid", self._on_grid, LATCHED)
+        service = self.get_parameter("service_name").value
+        self.create_service(SolveTransition, service, self._on_solve)
+
+    def _on_grid(self, msg: RebarGridMsg) -> None:
+        try:
+            self.grid = grid_from_msg(msg)
+        except (MessageError, ValueError) as exc:
+            self.get_logger().error(f"ignoring the grid on /rebar_grid: {exc}")
+            return
+        self.grid_fingerprint = msg.fingerprint or self.grid.fingerprint()
+
+    def _on_solve(self, request: SolveTransition.Request,
+                  response: SolveTransition.Response) -> SolveTransition.Response:
+        try:
+            grid = self._check_grid(request.grid_fingerprint)
+            source, destination = mode_from_msg(request.source, grid), mode_from_msg(request.destination, grid)
+            initial_state = list(request.initial_state) or None
+            result = self.solver.solve(grid, source, destination, initial_state, seed=int(request.seed),
+                                       solver=request.solver or None)
+        except (MessageError, ValueError, KeyError) as exc:
+            return _invalid(response, str(exc).strip("'\""))
+        except Exception as exc:  # a solver fault is an answer, never a crash
+            self.get_logger().error(f"transition solve failed: {exc!r}")
+            response.success, response.status, response.cost = False, SOLVER_FAILURE, math.inf
+            response.message = f"internal error: {exc!r}"
+            return response
+        self.get_logger().info(f"{result.solver}: {result.message} (J = {result.cost:.4g}, "
+                               f"{result.solve_time_s:.3f} s)")
+        return _fill(response, result, source.family.swing_leg, grid)
+
+    def _check_grid(self, fingerprint: str) -> RebarGrid:
+        if self.grid is None:
+            raise ValueError("no grid received on /rebar_grid yet")
+        if fingerprint != self.grid_fingerprint:
+            raise ValueError(f"grid fingerprint mismatch: request {fingerprint!r}, server {self.grid_fingerprint!r}")
+        return self.grid
+
+
+def _invalid(response: SolveTransition.Response, message: str) -> SolveTransition.Response:
+    response.success, response.status, response.cost = False, INVALID_REQUEST, math.inf
+    response.landing_coparameter = math.nan
+    response.message = f"invalid request: {message}"
+    return response
+
+
+def _fill(response: SolveTransition.Response, result: TransitionResult, swing_leg: str,
+          grid: RebarGrid) -> SolveTransition.Response:
+    response.success, response.status = bool(result.success), int(result.status)
+    response.message, response.cost = result.message, float(result.cost)
+    response.landing_coparameter = float(result.landing_coparameter)
+    response.iterations, response.solve_time = int(result.iterations), float(result.solve_time_s)
+    if result.trajectory is not None:
+        response.segment = trajectory_to_msg(result.trajectory, grid.frame_id)
+    if result.final_state is not None:
+        response.final_state = [float(v) for v in result.final_state]
+    if math.isfinite(result.landing_coparameter):
+        response.landing = FootholdMsg(leg=swing_leg, bar_id=int(result.landing_bar_id),
+                                       coparameter=float(result.landing_coparameter),
+                                       position=point_msg(grid.point_on_bar(result.landing_bar_id,
+                                                                            result.landing_coparameter)))
+    return response
+
+
+def main(args=None) -> None:
+    rclpy.init(args=args)
+    node = ToServerNode()
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()
