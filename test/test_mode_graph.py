@@ -80,11 +80,23 @@ def test_start_mode_is_the_snapped_nominal_stance(case1, robot_and_reach):
     assert np.linalg.norm(case1.com(start)[:2] - pose.xy) < 0.05
 
 
-def _touchdown_reachable(graph, reach, points_xy):
-    """Independent check: fit the base to four footholds, test each foot's superquadric."""
+def _touchdown_reachable(graph, reach, points_xy, swing: int, source_yaw: float):
+    """Independent check: fit the base to four footholds, test each foot's superquadric, the
+    landing foot's distance to the others, leg order (no crossing) and the turn."""
+    p = graph.params
     base, yaw = fit_planar_placement(points_xy, graph.stance.foot_offsets_xy)
     local = to_base_frame(points_xy, base, yaw)
-    return all(bool(reach.regions[leg].contains(local[i])) for i, leg in enumerate(LEGS))
+    if not all(bool(reach.regions[leg].contains(local[i])) for i, leg in enumerate(LEGS)):
+        return False
+    if any(np.hypot(*(points_xy[i] - points_xy[swing])) < p.min_foot_separation_m for i in range(4) if i != swing):
+        return False
+    fl, fr, rl, rr = (LEGS.index(leg) for leg in ("FL", "FR", "RL", "RR"))
+    if min(local[fl, 0], local[fr, 0]) - max(local[rl, 0], local[rr, 0]) < p.min_front_rear_gap_m:
+        return False
+    if min(local[fl, 1], local[rl, 1]) - max(local[fr, 1], local[rr, 1]) < p.min_left_right_gap_m:
+        return False
+    turn = abs((float(yaw) - source_yaw + np.pi) % (2 * np.pi) - np.pi)
+    return turn <= p.max_yaw_step_rad
 
 
 def test_successors_are_exactly_the_reachable_landings(case1, robot_and_reach):
@@ -105,7 +117,7 @@ def test_successors_are_exactly_the_reachable_landings(case1, robot_and_reach):
                 continue
             touch = src.points[:, :2].copy()
             touch[node.swing] = graph.slice_points[k, :2]
-            if not _touchdown_reachable(graph, reach, touch):
+            if not _touchdown_reachable(graph, reach, touch, node.swing, float(src.yaw)):
                 continue
             bars, chis = list(node.bars), list(node.chis)
             bars[node.swing], chis[node.swing] = bar, chi

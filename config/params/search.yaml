@@ -20,6 +20,10 @@
       goal_tolerance_m: 0.05       # goal: nominal CoM within this (xy) of the goal CoM
       distinct_stance_bars: true   # a landing foot does not share a bar with the other stance feet
       max_com_step_m: 0.15         # a transition moves the nominal CoM at most this far
+      min_foot_separation_m: 0.12  # a landing foot keeps this far (xy) from the feet on the ground
+      min_front_rear_gap_m: 0.2    # at touch-down, front feet stay this far ahead of the rear feet
+      min_left_right_gap_m: 0.15   # ... and left feet this far left of the right feet
+      max_yaw_step_rad: 0.25       # the fitted torso yaw turns at most this much per transition
     search:
       w_D: 0.2                     # experience distribution weight (ours: D reaches ~1 after failures)
       w_d: 1.0                     # CoM distance weight, per m

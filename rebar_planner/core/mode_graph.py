@@ -44,6 +44,10 @@ class ModeGraphParameters:
     goal_tolerance_m: float = 0.05  # xy distance of the nominal CoM to the goal CoM
     distinct_stance_bars: bool = True  # the landing foot's bar differs from the other stance feet's (paper III-B)
     max_com_step_m: float = 0.15  # a transition moves the nominal CoM at most this far in xy
+    min_foot_separation_m: float = 0.12  # a landing foot keeps this far (xy) from the feet on the ground
+    min_front_rear_gap_m: float = 0.2  # at touch-down, front feet stay this far ahead of rear feet (base x)
+    min_left_right_gap_m: float = 0.15  # ... and left feet this far left of right feet (base y)
+    max_yaw_step_rad: float = 0.25  # the fitted torso yaw turns at most this much per transition
 
     @classmethod
     def from_dict(cls, data: dict[str, Any] | None) -> ModeGraphParameters:
@@ -62,7 +66,8 @@ class ModeGraphParameters:
         seq = self.footfall_sequence
         if sorted(seq) != sorted(LEGS):
             raise ValueError(f"footfall_sequence must name each of {LEGS} once, got {seq}")
-        for name in ("slice_width_m", "goal_tolerance_m", "max_com_step_m"):
+        for name in ("slice_width_m", "goal_tolerance_m", "max_com_step_m", "min_foot_separation_m",
+                     "min_front_rear_gap_m", "min_left_right_gap_m", "max_yaw_step_rad"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
                 raise ValueError(f"mode_graph.{name} must be a positive number, got {value!r}")
@@ -294,6 +299,17 @@ class ModeGraph:
         return np.array([node.chis[i] for i in range(4) if i != node.swing])
 
     # ------------------------------------------------------------------ transitions
+    def _stance_is_sound(self, touch: np.ndarray, local: np.ndarray, swing: int) -> np.ndarray:
+        """Touch-downs (n,) whose landing foot clears the others and whose legs do not cross."""
+        others = [i for i in range(4) if i != swing]
+        gap = np.linalg.norm(touch[:, others, :2] - touch[:, swing:swing + 1, :2], axis=2).min(axis=1)
+        front, rear = [LEGS.index("FL"), LEGS.index("FR")], [LEGS.index("RL"), LEGS.index("RR")]
+        left, right = [LEGS.index("FL"), LEGS.index("RL")], [LEGS.index("FR"), LEGS.index("RR")]
+        ahead = local[:, front, 0].min(axis=1) - local[:, rear, 0].max(axis=1)
+        beside = local[:, left, 1].min(axis=1) - local[:, right, 1].max(axis=1)
+        p = self.params
+        return (gap >= p.min_foot_separation_m) & (ahead >= p.min_front_rear_gap_m) & (beside >= p.min_left_right_gap_m)
+
     def successors(self, node: ModeNode) -> Successors:
         """Every mode reachable from ``node`` by landing its swing foot (vectorised)."""
         src = self.data(node)
@@ -313,7 +329,10 @@ class ModeGraph:
         touch = np.broadcast_to(src.points, (len(candidates), 4, 3)).copy()
         touch[:, swing] = self.slice_points[candidates]
         base, yaw = fit_planar_placement(touch[..., :2], self.stance.foot_offsets_xy)
-        reachable = inside_regions(self._regions, to_base_frame(touch[..., :2], base, yaw))
+        local = to_base_frame(touch[..., :2], base, yaw)
+        turn = np.abs(np.angle(np.exp(1j * (yaw - src.yaw))))
+        reachable = (inside_regions(self._regions, local) & self._stance_is_sound(touch, local, swing)
+                     & (turn <= self.params.max_yaw_step_rad))
         candidates, touch = candidates[reachable], touch[reachable]
         if len(candidates) == 0:
             return self._empty()
