@@ -17,11 +17,10 @@ import time
 from pathlib import Path
 
 import numpy as np
-import rclpy
 from nav_msgs.msg import Path as PathMsg
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rebar_msgs_py.action import AccumulateExperience
 from rebar_msgs_py.msg import ContactPlan, TrialReport, WholeBodyTrajectory
@@ -49,6 +48,7 @@ from rebar_planner.core.trajectory import WholeBodyTrajectory as CoreTrajectory
 from rebar_planner.nodes.conversions import MessageError, grid_from_msg, lead_to_msg, trajectory_to_msg
 from rebar_planner.nodes.markers import foothold_markers
 from rebar_planner.nodes.qos import LATCHED, RELIABLE
+from rebar_planner.nodes.spin import run_node
 from rebar_planner.nodes.transition_pool import NoTransitionServer, TransitionClientPool
 from rebar_planner.paths import config_path
 
@@ -243,6 +243,10 @@ class ContactPlannerNode(Node):
         self.get_logger().info(f"accumulation: {result.message}")
         return result
 
+    def destroy_node(self) -> None:
+        self.store.close()
+        super().destroy_node()
+
     # ------------------------------------------------------------------ plan service
 
     def _on_plan(self, request: PlanTraversal.Request, response: PlanTraversal.Response) -> PlanTraversal.Response:
@@ -331,18 +335,7 @@ class ContactPlannerNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
-    node = ContactPlannerNode()
-    executor = MultiThreadedExecutor(num_threads=4)
-    executor.add_node(node)
-    try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.store.close()
-        node.destroy_node()
-        rclpy.try_shutdown()
+    run_node(ContactPlannerNode, args, executor=lambda: MultiThreadedExecutor(num_threads=4))
 
 
 if __name__ == "__main__":

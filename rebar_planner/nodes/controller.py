@@ -16,10 +16,8 @@ import dataclasses
 from typing import Any
 
 import numpy as np
-import rclpy
 from nav_msgs.msg import Odometry
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.task import Future
 from rebar_msgs_py.action import ExecuteTrajectory
@@ -36,6 +34,7 @@ from rebar_planner.core.robot import RobotModel
 from rebar_planner.core.sim.simulator import JointCommand, SensorReading
 from rebar_planner.nodes.conversions import MessageError, trajectory_from_msg
 from rebar_planner.nodes.qos import RELIABLE, SENSOR
+from rebar_planner.nodes.spin import run_node
 
 PARAMETER_GROUPS: dict[str, type] = {"": ControllerParameters, "mpc.": MpcParameters, "wbc.": WbcParameters,
                                      "estimator.": EstimatorParameters}
@@ -274,15 +273,7 @@ class ControllerNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
-    node = ControllerNode()
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    run_node(ControllerNode, args)
 
 
 if __name__ == "__main__":

@@ -8,8 +8,6 @@ the previous grid stays published.
 
 from __future__ import annotations
 
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rebar_msgs_py.msg import RebarGrid as RebarGridMsg
 from rebar_msgs_py.srv import LoadGrid
@@ -19,6 +17,7 @@ from rebar_planner.core.grid import GridError, RebarGrid, load_grid
 from rebar_planner.nodes.conversions import grid_to_msg
 from rebar_planner.nodes.markers import grid_markers
 from rebar_planner.nodes.qos import LATCHED
+from rebar_planner.nodes.spin import run_node
 from rebar_planner.paths import grid_path
 
 
@@ -62,15 +61,7 @@ class GridMapNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
-    node = GridMapNode()
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    run_node(GridMapNode, args)
 
 
 if __name__ == "__main__":

@@ -11,12 +11,9 @@ timing does not wait for the executor; the node exits when done unless ``exit_wh
 from __future__ import annotations
 
 import itertools
-import sys
 import threading
 import time
 
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.task import Future
@@ -26,6 +23,7 @@ from rebar_planner.bag import BagError, BagReader
 from rebar_planner.bag.playback import PlaybackTiming, parse_remaps
 from rebar_planner.bag.qos import offer_for_playback
 from rebar_planner.bag.ros_interop import message_class, to_rclpy
+from rebar_planner.nodes.spin import run_node
 
 _SLEEP_SLICE_S = 0.05  # longest single sleep, so that shutdown is noticed quickly
 
@@ -162,23 +160,8 @@ class PlayerNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
-    try:
-        node = PlayerNode()
-    except BagError as exc:
-        rclpy.logging.get_logger("player").error(f"cannot play: {exc}")
-        rclpy.try_shutdown()
-        sys.exit(1)
-    try:
-        if node.exit_when_done:
-            rclpy.spin_until_future_complete(node, node.finished)
-        else:
-            rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    run_node(PlayerNode, args, startup_errors=(BagError,),
+             until=lambda node: node.finished if node.exit_when_done else None)
 
 
 if __name__ == "__main__":

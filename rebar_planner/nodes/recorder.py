@@ -10,18 +10,16 @@ duration, and closed cleanly on SIGINT; a killed recorder still leaves a bag tha
 from __future__ import annotations
 
 import functools
-import sys
 import time
 from pathlib import Path
 
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from rebar_planner.bag import BagError, BagWriter, TopicMetadata, WriterOptions
 from rebar_planner.bag.qos import request_for_offers
 from rebar_planner.bag.ros_interop import from_rclpy, message_class, to_rclpy
+from rebar_planner.nodes.spin import run_node
 
 # Every topic of the project (DESIGN sections 1 and 4).
 PROJECT_TOPICS = [
@@ -138,20 +136,7 @@ class RecorderNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
-    try:
-        node = RecorderNode()
-    except BagError as exc:
-        rclpy.logging.get_logger("recorder").error(f"cannot record: {exc}")
-        rclpy.try_shutdown()
-        sys.exit(1)
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    run_node(RecorderNode, args, startup_errors=(BagError,))
 
 
 if __name__ == "__main__":

@@ -17,9 +17,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-import rclpy
 from nav_msgs.msg import Odometry
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rebar_msgs_py.msg import JointCommand as JointCommandMsg
 from rebar_msgs_py.msg import RebarGrid as RebarGridMsg
@@ -33,6 +31,7 @@ from rebar_planner.core.robot import RobotModel
 from rebar_planner.core.sim import JointCommand, RebarSim, SensorReading, SimParameters
 from rebar_planner.nodes.conversions import MessageError, grid_from_msg
 from rebar_planner.nodes.qos import LATCHED, RELIABLE, SENSOR
+from rebar_planner.nodes.spin import run_node
 
 REPUBLISH_PERIOD_S = 0.05  # lockstep: re-send the state this often (wall) while no command arrives
 
@@ -223,15 +222,7 @@ class SimNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
-    node = SimNode()
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    run_node(SimNode, args)
 
 
 if __name__ == "__main__":

@@ -13,8 +13,6 @@ import math
 import time
 from dataclasses import fields
 
-import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rebar_msgs_py.msg import Foothold as FootholdMsg
 from rebar_msgs_py.msg import RebarGrid as RebarGridMsg
@@ -33,6 +31,7 @@ from rebar_planner.nodes.conversions import (
     trajectory_to_msg,
 )
 from rebar_planner.nodes.qos import LATCHED
+from rebar_planner.nodes.spin import run_node
 
 
 class ToServerNode(Node):
@@ -120,16 +119,8 @@ def _fill(response: SolveTransition.Response, result: TransitionResult, swing_le
     return response
 
 
-def main(args=None) -> None:
-    rclpy.init(args=args)
-    node = ToServerNode()
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+def main(args: list[str] | None = None) -> None:
+    run_node(ToServerNode, args)
 
 
 if __name__ == "__main__":

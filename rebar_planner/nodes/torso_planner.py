@@ -11,17 +11,16 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import rclpy
 from geometry_msgs.msg import Pose, PoseStamped
 from nav_msgs.msg import Path
 from nav_msgs.srv import GetPlan
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rebar_msgs_py.msg import RebarGrid as RebarGridMsg
 
 from rebar_planner.core.torso import TorsoPath, TorsoPlanner, TorsoPlannerParameters
 from rebar_planner.nodes.conversions import MessageError, grid_from_msg
 from rebar_planner.nodes.qos import LATCHED
+from rebar_planner.nodes.spin import run_node
 
 
 class TorsoPlannerNode(Node):
@@ -100,15 +99,7 @@ def _is_zero(pose: Pose) -> bool:
 
 
 def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
-    node = TorsoPlannerNode()
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    run_node(TorsoPlannerNode, args)
 
 
 if __name__ == "__main__":
