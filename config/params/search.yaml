@@ -28,7 +28,7 @@
       w_D: 0.2                     # experience distribution weight (ours: D reaches ~1 after failures)
       w_d: 1.0                     # CoM distance weight, per m
       w_tau: 1.0                   # torso path deviation weight, per m
-      heuristic_weight: 2.5        # epsilon: lead cost <= epsilon * optimal; 1.0 = exact A* (slow on full grids)
+      heuristic_weight: 3.0        # epsilon: lead cost <= epsilon * optimal; 1.0 = exact A* (slow on full grids)
       field_resolution_m: 0.025    # torso cost-to-go grid cell
       max_expansions: 50000
       time_budget_s: 10.0

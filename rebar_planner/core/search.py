@@ -73,7 +73,7 @@ class SearchParameters:
     # epsilon >= 1 inflates h: lead cost <= epsilon * optimal. 1 is the paper's exact A*, which on
     # the full case grids expands 10^4+ modes (the D and torso terms are not in h); 2.5 finds a lead
     # in tens of expansions.
-    heuristic_weight: float = 2.5
+    heuristic_weight: float = 3.0
     field_resolution_m: float = 0.025  # cell size of the torso cost-to-go grid
     max_expansions: int = 50000
     time_budget_s: float = 10.0
