@@ -27,7 +27,6 @@ class StackOptions:
     grid_file: Path
     experience_db: Path
     servers: int = 1
-    use_torso_path: bool = True
     start_timeout_s: float = 120.0
     solver: str = ""
 
@@ -51,8 +50,7 @@ def start_planning_stack(harness: Harness, options: StackOptions) -> None:
             "to_server", name=f"to_server_{i}", parameters=params,
             ready_service=to_server_service(i), timeout_s=options.start_timeout_s)))
     steps.append(("contact_planner", lambda: harness.start(
-        "contact_planner", parameters={"experience_db": str(options.experience_db),
-                                       "use_torso_path": options.use_torso_path},
+        "contact_planner", parameters={"experience_db": str(options.experience_db)},
         ready_service=PLAN_SERVICE, timeout_s=options.start_timeout_s)))
     for name, start in steps:
         try:
@@ -139,14 +137,12 @@ def plan(harness: Harness, use_torso_path: bool, timeout_s: float = 600.0):
     return harness.call(PlanTraversal, PLAN_SERVICE, request, timeout_s=timeout_s + 30.0)
 
 
-def restart_contact_planner(harness: Harness, experience_db: Path, use_torso_path: bool,
-                            timeout_s: float = 120.0) -> None:
+def restart_contact_planner(harness: Harness, experience_db: Path, timeout_s: float = 120.0) -> None:
     """Replace the running contact_planner by one on another experience store."""
     for process in list(harness.processes):
         if process.name == "contact_planner":
             harness.stop(process)
-    harness.start("contact_planner", parameters={"experience_db": str(experience_db),
-                                                 "use_torso_path": use_torso_path},
+    harness.start("contact_planner", parameters={"experience_db": str(experience_db)},
                   ready_service=PLAN_SERVICE, timeout_s=timeout_s)
 
 

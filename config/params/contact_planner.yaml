@@ -6,7 +6,6 @@
     experience_params_file: ""    # "" -> config/params/experience.yaml (penalty, RBFs, priors, J_max)
     experience_db: ""             # "" -> ~/.local/share/rebar_planner/experience.sqlite
     reachability_cache_dir: ""    # "" -> ~/.cache/rebar_planner
-    use_torso_path: true
     plan_timeout: 600.0           # s, PlanTraversal budget when the request gives 0
     plan_attempts: 3              # trials one PlanTraversal may run
     solver: ""                    # TO method asked of the servers: sqp, ipopt, fatrop; "" = theirs

@@ -68,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
         bar.set_postfix(goal=sum(r["reached_goal"] for r in records), refresh=True)
 
     jsonl.write_text("".join(json.dumps(r) + "\n" for r in previous))
-    options = StackOptions(grid_path(args.grid), db, servers=args.servers, use_torso_path=not args.no_torso_path)
+    options = StackOptions(grid_path(args.grid), db, servers=args.servers)
     try:
         with Harness(log_dir=out / "logs") as harness:
             start_planning_stack(harness, options)

@@ -60,8 +60,7 @@ def run(args: argparse.Namespace) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     try:
         with Harness(log_dir=args.out / "logs") as harness:
-            start_planning_stack(harness, StackOptions(grid_path(args.grid), db, args.servers,
-                                                       not args.no_torso_path))
+            start_planning_stack(harness, StackOptions(grid_path(args.grid), db, args.servers))
             response = plan(harness, not args.no_torso_path, args.timeout)
     except PipelineError as exc:
         raise CommandError(str(exc)) from None

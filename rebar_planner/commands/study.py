@@ -71,9 +71,9 @@ def run(args: argparse.Namespace, grids: list[str], torso_settings: list[bool]) 
                     records: list[dict] = []
                     try:
                         if not harness.processes:
-                            start_planning_stack(harness, StackOptions(grid_path(spec), db, args.servers, torso))
+                            start_planning_stack(harness, StackOptions(grid_path(spec), db, args.servers))
                         else:
-                            restart_contact_planner(harness, db, torso)
+                            restart_contact_planner(harness, db)
                         with tqdm(total=args.trials, desc=label, unit="trial") as bar:
                             def on_report(record: dict, bar=bar, records=records) -> None:
                                 records.append(record)

@@ -77,7 +77,6 @@ class ContactPlannerNode(Node):
         p("experience_params_file", "")
         p("experience_db", "")
         p("reachability_cache_dir", "")
-        p("use_torso_path", True)
         p("plan_timeout", 600.0)  # s, default PlanTraversal budget
         p("plan_attempts", 3)  # trials a PlanTraversal may run before it reports the failure
         p("solver", "")  # TO method requested from the servers; "" = theirs
