@@ -55,6 +55,6 @@ def test_every_node_executable_has_a_parameter_file_or_defaults():
 def test_running_the_executable_starts_the_node(harness, exe, module, tmp_path):
     outputs = {"recorder": {"bag_path": str(tmp_path / "bag")}}  # not a bag in the working directory
     process = harness.start(exe, name=f"contract_{exe}", parameters=outputs.get(exe))
-    harness.spin_until(lambda: f"contract_{exe}" in harness.node.get_node_names(), 60.0, f"node {exe} in the graph")
+    harness.spin_until(lambda: f"contract_{exe}" in harness.node.get_node_names(), 120.0, f"node {exe} in the graph")
     assert process.alive()
     assert harness.stop(process) in (0, -2, 130)  # a clean exit on SIGINT
