@@ -53,8 +53,14 @@ def test_every_node_executable_has_a_parameter_file_or_defaults():
 
 @pytest.mark.parametrize(("exe", "module"), NODES)
 def test_running_the_executable_starts_the_node(harness, exe, module, tmp_path):
-    outputs = {"recorder": {"bag_path": str(tmp_path / "bag")}}  # not a bag in the working directory
-    process = harness.start(exe, name=f"contract_{exe}", parameters=outputs.get(exe))
+    from test.test_player_node import write_bag
+
+    write_bag(tmp_path / "replay")
+    needs = {  # the recorder writes into the test's tmp dir; the player needs a bag and stays up
+        "recorder": {"bag_path": str(tmp_path / "bag")},
+        "player": {"bag_path": str(tmp_path / "replay"), "loop": True, "exit_when_done": False},
+    }
+    process = harness.start(exe, name=f"contract_{exe}", parameters=needs.get(exe))
     harness.spin_until(lambda: f"contract_{exe}" in harness.node.get_node_names(), 120.0, f"node {exe} in the graph")
     assert process.alive()
     assert harness.stop(process) in (0, -2, 130)  # a clean exit on SIGINT
