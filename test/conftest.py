@@ -48,3 +48,34 @@ def robot_and_reach(tmp_path_factory):
     robot = RobotModel.from_yaml()
     cache = tmp_path_factory.mktemp("reachability")
     return robot, load_or_fit_reachability(robot, ReachabilityParameters(), cache)
+
+
+@pytest.fixture(scope="session")
+def robot():
+    """The Go1 model of config/robot/go1.yaml (pinocchio data is scratch space; tests share it)."""
+    from rebar_planner.core.robot import RobotModel
+
+    return RobotModel.from_yaml()
+
+
+@pytest.fixture(scope="session")
+def case1_grid():
+    from rebar_planner.core.grid import load_grid
+
+    return load_grid(GRIDS / "case1.yaml")
+
+
+@pytest.fixture(scope="session")
+def crawl_references(robot, case1_grid):
+    """(robot, crawl, stand): a two-bar crawl on case1 and the standing reference at its start."""
+    from rebar_planner.core.control.reference import (
+        Reference,
+        crawl_reference,
+        standing_reference,
+        two_bar_crawl_footholds,
+    )
+
+    start, landings = two_bar_crawl_footholds(7, 5, 0.1125, 0.2625, 0.075)
+    crawl = Reference(crawl_reference(robot, case1_grid, start, landings, stand_up=False), robot)
+    stand = Reference(standing_reference(robot, case1_grid, start, from_crouch=False), robot)
+    return robot, crawl, stand

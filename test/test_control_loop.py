@@ -16,9 +16,7 @@ from rebar_planner.core.control.reference import (
     standing_reference,
     two_bar_crawl_footholds,
 )
-from rebar_planner.core.grid import load_grid
 from rebar_planner.core.modes import LEGS
-from rebar_planner.core.robot import RobotModel
 from rebar_planner.core.sim import RebarSim
 from rebar_planner.core.tracking import find_landings, plot_tracking, tracking_report
 
@@ -27,13 +25,8 @@ LEFT_BAR, RIGHT_BAR = 7, 5  # case1's along-x bars at y = 1.05 and y = 0.75
 
 
 @pytest.fixture(scope="module")
-def robot() -> RobotModel:
-    return RobotModel.from_yaml()
-
-
-@pytest.fixture(scope="module")
-def grid():
-    return load_grid(ROOT / "config" / "grids" / "case1.yaml")
+def grid(case1_grid):
+    return case1_grid
 
 
 def _start(robot, grid, trajectory) -> tuple[RebarSim, LocomotionController]:

@@ -14,7 +14,6 @@ import numpy as np
 import pytest
 
 from rebar_planner.core.grid import load_grid
-from rebar_planner.core.robot import RobotModel
 from rebar_planner.report import Stage, accumulation_numbers, failure_line, render_report, write_report
 
 REPO = Path(__file__).resolve().parents[1]
@@ -118,11 +117,6 @@ def test_report_of_a_failed_run_says_which_part_failed_and_has_no_made_up_number
 
 
 # ----------------------------------------------------------------------------- execution bookkeeping (no ROS)
-
-@pytest.fixture(scope="module")
-def robot():
-    return RobotModel.from_yaml()
-
 
 @pytest.fixture(scope="module")
 def grid():

@@ -12,23 +12,14 @@ from rebar_planner.core.control.mpc import CentroidalMpc, CentroidalState, MpcPa
 from rebar_planner.core.control.reference import (
     GRAVITY_M_S2,
     Reference,
-    crawl_reference,
-    standing_reference,
-    two_bar_crawl_footholds,
 )
-from rebar_planner.core.grid import load_grid
-from rebar_planner.core.robot import RobotModel
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
-def setup():
-    robot = RobotModel.from_yaml()
-    grid = load_grid(ROOT / "config" / "grids" / "case1.yaml")
-    start, landings = two_bar_crawl_footholds(7, 5, 0.1125, 0.2625, 0.075)
-    crawl = Reference(crawl_reference(robot, grid, start, landings, stand_up=False), robot)
-    stand = Reference(standing_reference(robot, grid, start, from_crouch=False), robot)
+def setup(crawl_references):
+    robot, crawl, stand = crawl_references
     q0 = robot.configuration(np.zeros(3), 0.0)
     pin.ccrba(robot.model, robot.data, q0, np.zeros(robot.nv))
     return robot, crawl, stand, robot.data.Ig.inertia.copy()

@@ -18,14 +18,8 @@ from rebar_planner.core.reachability import (
     solve_leg_ik,
     superquadric_area,
 )
-from rebar_planner.core.robot import RobotModel
 
 PARAMS = ReachabilityParameters(samples_per_leg=16000)
-
-
-@pytest.fixture(scope="module")
-def robot() -> RobotModel:
-    return RobotModel.from_yaml()
 
 
 @pytest.fixture(scope="module")

@@ -9,7 +9,6 @@ import mujoco
 import numpy as np
 import pytest
 
-from rebar_planner.core.grid import load_grid
 from rebar_planner.core.robot import RobotModel
 from rebar_planner.core.sim import JointCommand, RebarSim, SimParameters
 from rebar_planner.core.sim.world import floor_height, sanitised_urdf
@@ -18,13 +17,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
-def robot() -> RobotModel:
-    return RobotModel.from_yaml()
-
-
-@pytest.fixture(scope="module")
-def grid():
-    return load_grid(ROOT / "config" / "grids" / "case1.yaml")
+def grid(case1_grid):
+    return case1_grid
 
 
 def _hold(robot: RobotModel, joints: np.ndarray, kp: float = 80.0, kd: float = 2.0) -> JointCommand:

@@ -12,7 +12,6 @@ import pytest
 
 from rebar_planner.core.grid import Obstacle, RebarGrid, load_grid
 from rebar_planner.core.modes import Mode, ModeFamily
-from rebar_planner.core.robot import RobotModel
 from rebar_planner.core.to.check import check_transition
 from rebar_planner.core.to.clearance import clearance_planes, sphere_distance, swing_foot_bodies
 from rebar_planner.core.to.desired import swing_spline
@@ -21,11 +20,6 @@ from rebar_planner.core.to.parameters import TOParameters
 from rebar_planner.core.to.solve import INFEASIBLE, OK, TransitionSolver, validate_transition
 
 GRID = Path(__file__).resolve().parents[1] / "config" / "grids" / "case1.yaml"
-
-
-@pytest.fixture(scope="module")
-def robot():
-    return RobotModel.from_yaml()
 
 
 @pytest.fixture(scope="module")

@@ -11,25 +11,16 @@ import pytest
 
 from rebar_planner.core.control.reference import (
     Reference,
-    crawl_reference,
-    standing_reference,
-    two_bar_crawl_footholds,
 )
 from rebar_planner.core.control.wbc import WbcParameters, WholeBodyController
-from rebar_planner.core.grid import load_grid
 from rebar_planner.core.robot import RobotModel
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
-def setup():
-    robot = RobotModel.from_yaml()
-    grid = load_grid(ROOT / "config" / "grids" / "case1.yaml")
-    start, landings = two_bar_crawl_footholds(7, 5, 0.1125, 0.2625, 0.075)
-    crawl = Reference(crawl_reference(robot, grid, start, landings, stand_up=False), robot)
-    stand = Reference(standing_reference(robot, grid, start, from_crouch=False), robot)
-    return robot, crawl, stand
+def setup(crawl_references):
+    return crawl_references
 
 
 def _configuration(ref: Reference, t: float) -> tuple[np.ndarray, np.ndarray]:
