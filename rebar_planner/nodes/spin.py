@@ -18,7 +18,8 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None, *,
     """Spin the node until Ctrl-C or shutdown (or ``until(node)`` completes), then destroy it.
 
     An exception of ``startup_errors`` while building the node is logged as one line and the
-    process exits with code 1, as a bad parameter should end a node.
+    process exits with code 1, as a bad parameter should end a node. A Ctrl-C that arrives
+    while the node is still being built ends it cleanly too.
     """
     rclpy.init(args=args)
     try:
@@ -27,6 +28,15 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None, *,
         rclpy.logging.get_logger("rebar_planner").error(f"cannot start: {exc}")
         rclpy.try_shutdown()
         sys.exit(1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        rclpy.try_shutdown()
+        return
+    except Exception:
+        if rclpy.ok():
+            raise
+        # SIGINT shut the context down while the node was still being built: a clean stop.
+        rclpy.try_shutdown()
+        return
     spinner = executor()
     spinner.add_node(node)
     try:
