@@ -9,7 +9,8 @@ import sys
 from rebar_planner.commands import CommandError
 
 # Modules under rebar_planner/commands/, each with register(subparsers).
-COMMAND_MODULES: tuple[str, ...] = ("grid", "experience", "bag", "reachability", "accumulate", "plan", "study", "demo")
+COMMAND_MODULES: tuple[str, ...] = ("grid", "experience", "bag", "reachability", "accumulate", "plan", "check_plan",
+                                     "study", "demo")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -7,8 +7,9 @@ separate node process in the harness's isolated domain; the caller talks to them
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from rebar_planner.harness import Harness, HarnessError
 
@@ -29,6 +30,8 @@ class StackOptions:
     servers: int = 1
     start_timeout_s: float = 120.0
     solver: str = ""
+    to_server_parameters: dict[str, Any] = field(default_factory=dict)  # ROS parameters of every to_server
+    contact_planner_parameters: dict[str, Any] = field(default_factory=dict)  # of the contact_planner
 
 
 def to_server_service(index: int) -> str:
@@ -45,12 +48,14 @@ def start_planning_stack(harness: Harness, options: StackOptions) -> None:
                                                 timeout_s=options.start_timeout_s)),
     ]
     for i in range(options.servers):
-        params = {"service_name": to_server_service(i), **({"solver": options.solver} if options.solver else {})}
+        params = {**options.to_server_parameters, "service_name": to_server_service(i),
+                  **({"solver": options.solver} if options.solver else {})}
         steps.append((f"to_server_{i}", lambda i=i, params=params: harness.start(
             "to_server", name=f"to_server_{i}", parameters=params,
             ready_service=to_server_service(i), timeout_s=options.start_timeout_s)))
     steps.append(("contact_planner", lambda: harness.start(
-        "contact_planner", parameters={"experience_db": str(options.experience_db)},
+        "contact_planner", parameters={**options.contact_planner_parameters,
+                                       "experience_db": str(options.experience_db)},
         ready_service=PLAN_SERVICE, timeout_s=options.start_timeout_s)))
     for name, start in steps:
         try:
@@ -137,12 +142,17 @@ def plan(harness: Harness, use_torso_path: bool, timeout_s: float = 600.0):
     return harness.call(PlanTraversal, PLAN_SERVICE, request, timeout_s=timeout_s + 30.0)
 
 
-def restart_contact_planner(harness: Harness, experience_db: Path, timeout_s: float = 120.0) -> None:
-    """Replace the running contact_planner by one on another experience store."""
+def restart_contact_planner(harness: Harness, experience_db: Path, timeout_s: float = 120.0,
+                            parameters: dict[str, Any] | None = None) -> None:
+    """Replace the running (or crashed) contact_planner by one on ``experience_db``, with ``parameters``."""
     for process in list(harness.processes):
         if process.name == "contact_planner":
             harness.stop(process)
-    harness.start("contact_planner", parameters={"experience_db": str(experience_db)},
+    # A killed node never says goodbye: its /plan lingers in the DDS graph until its lease runs
+    # out, and would pass for the new node's readiness (requests sent then are lost).
+    harness.spin_until(lambda: harness.node.count_services(PLAN_SERVICE) == 0, timeout_s,
+                       f"the old contact_planner's {PLAN_SERVICE} to leave the graph")
+    harness.start("contact_planner", parameters={**(parameters or {}), "experience_db": str(experience_db)},
                   ready_service=PLAN_SERVICE, timeout_s=timeout_s)
 
 

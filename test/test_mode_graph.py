@@ -39,14 +39,30 @@ def test_planar_placement_recovers_a_rigid_motion():
         assert to_base_frame(points, base, fitted_yaw) == pytest.approx(offsets, abs=1e-12)
 
 
-def test_slices_cover_every_bar(case1):
-    width = case1.params.slice_width_m
+def test_slices_cover_every_bar_but_next_to_crossings(case1):
+    width, margin = case1.params.slice_width_m, case1.params.min_bar_clearance_m
+    dropped = 0
     for bar in case1.grid.bars:
         chis = case1.slice_chis[case1.slice_bar_ids == bar.id]
         n = math.ceil(bar.length_m / width - 1e-9)
-        assert len(chis) == n
-        assert chis == pytest.approx((np.arange(n) + 0.5) / n)
-        assert [case1.slice_index(bar.id, c) for c in chis] == list(range(n))
+        centres = (np.arange(n) + 0.5) / n
+        clearance = case1.bar_clearance(np.full(n, bar.id), bar.point_at(centres))
+        assert chis == pytest.approx(centres[clearance >= margin])
+        assert [case1.slice_index(bar.id, c) for c in chis] == list(np.flatnonzero(clearance >= margin))
+        if bar.start[2] > 0.0:  # the upper layer rests on the lower one: nothing lies above it
+            assert len(chis) == n
+        dropped += int(np.sum(clearance < margin))
+    assert dropped > 0  # the lower layer's slices beside each crossing
+
+
+def test_bar_clearance_of_a_foot_beside_a_crossing(case1):
+    lower = next(b for b in case1.grid.bars if b.start[2] == 0.0)
+    upper = next(b for b in case1.grid.bars if b.start[2] > 0.0 and abs(b.direction @ lower.direction) < 1e-9
+                 and b.distance_to(lower.point_at(0.5)) < 0.2)
+    crossing = lower.point_at(lower.closest_coparameter(upper.point_at(upper.closest_coparameter(lower.start))))
+    on_top = case1.bar_clearance(np.array([lower.id]), crossing[None])[0]
+    far = case1.bar_clearance(np.array([lower.id]), (crossing + 0.075 * lower.direction)[None])[0]
+    assert on_top < 0.0 < case1.params.min_bar_clearance_m < far
 
 
 def test_nominal_com_of_the_nominal_stance_is_the_robots(robot_and_reach):

@@ -1,20 +1,18 @@
 """recorder node, as a process: what it records is read back identical by rosbags and mcap_ros2.
 
-The nodes run as child processes in a ROS domain from this suite's own range (140-149) with
-localhost discovery; the test's own publishers live in an in-process rclpy context on that domain.
+The nodes run as child processes of the launch-free harness (test/conftest.py's ``harness``
+fixture: its own ROS domain, localhost discovery); the test's own publishers live on the
+harness's in-process node in that domain.
 """
 
 from __future__ import annotations
 
-import contextlib
-import fcntl
 import os
 import signal
 import subprocess
 import sys
-import tempfile
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -27,121 +25,67 @@ from rosbags.rosbag2 import Reader as RosbagsReader
 from rosbags.typesys import Stores, get_typestore
 
 from rebar_planner.bag import BagReader
-from rebar_planner.harness import parameter_argument
+from rebar_planner.harness import Harness, NodeProcess
 
 REPO = Path(__file__).resolve().parents[1]
-DOMAIN_IDS = range(140, 150)  # this suite's share of ROS_DOMAIN_IDs
-_LOCK_DIR = Path(tempfile.gettempdir()) / "rebar_planner_domains"
 
 
 # ------------------------------------------------------------------ fixtures shared with test_player_node
 
 
 @pytest.fixture
-def bag_domain() -> Iterator[int]:
-    """An exclusive ROS_DOMAIN_ID from 140-149 (flock, as the harness does for its own range)."""
-    _LOCK_DIR.mkdir(parents=True, exist_ok=True)
-    for domain_id in DOMAIN_IDS:
-        fd = os.open(_LOCK_DIR / f"{domain_id}.lock", os.O_CREAT | os.O_RDWR, 0o666)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            os.close(fd)
-            continue
-        try:
-            yield domain_id
-        finally:
-            os.close(fd)
-        return
-    pytest.fail(f"every ROS_DOMAIN_ID in {DOMAIN_IDS} is taken")
+def bag_domain(harness: Harness) -> int:
+    """The harness's exclusive ROS_DOMAIN_ID (for nodes built in-process)."""
+    return harness.domain_id
 
 
 class Peer:
-    """An in-process rclpy node on the test's domain, for publishing and subscribing."""
+    """The harness's in-process rclpy node, for publishing and subscribing in the nodes' domain."""
 
-    def __init__(self, domain_id: int) -> None:
-        import rclpy
-        from rclpy.executors import SingleThreadedExecutor
-
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = rclpy.create_node(f"bag_test_peer_{os.getpid()}", context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
+    def __init__(self, harness: Harness) -> None:
+        self.harness = harness
+        self.node = harness.node
 
     def spin_until(self, predicate: Callable[[], bool], timeout_s: float, what: str) -> None:
-        deadline = time.monotonic() + timeout_s
-        while not predicate():
-            if time.monotonic() > deadline:
-                raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
-            self.executor.spin_once(timeout_sec=0.005)
+        self.harness.spin_until(predicate, timeout_s, what)
 
     def spin_for(self, duration_s: float) -> None:
         end = time.monotonic() + duration_s
         while time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=0.005)
-
-    def close(self) -> None:
-        self.executor.shutdown()
-        self.node.destroy_node()
-        self.context.try_shutdown()
+            self.harness.spin_once(0.005)
 
 
 @pytest.fixture
-def peer(bag_domain: int) -> Iterator[Peer]:
-    p = Peer(bag_domain)
-    yield p
-    p.close()
+def peer(harness: Harness) -> Peer:
+    return Peer(harness)
 
 
 class NodeProcesses:
-    """Starts ``python -m rebar_planner.nodes.<module> --ros-args ...``; stops them SIGINT->SIGTERM->SIGKILL."""
+    """Node executables started through the harness, handed out as their Popen; the harness stops them."""
 
-    def __init__(self, domain_id: int, log_dir: Path) -> None:
-        self.env = {**os.environ, "ROS_DOMAIN_ID": str(domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
-                    "PYTHONPATH": str(REPO), "PYTHONUNBUFFERED": "1"}
-        self.env.pop("ROS_STATIC_PEERS", None)
-        self.log_dir = log_dir
-        self.started: list[tuple[subprocess.Popen, Path]] = []
+    def __init__(self, harness: Harness) -> None:
+        self.harness = harness
+        self.started: dict[int, NodeProcess] = {}  # by pid
 
-    def start(self, module: str, parameters: dict[str, Any]) -> subprocess.Popen:
-        command = [sys.executable, "-m", f"rebar_planner.nodes.{module}", "--ros-args"]
-        for key, value in parameters.items():
-            command += ["-p", parameter_argument(key, value)]
-        log = self.log_dir / f"{module}_{len(self.started)}.log"
-        with log.open("wb") as out:
-            process = subprocess.Popen(command, cwd=REPO, env=self.env, stdout=out, stderr=subprocess.STDOUT,
-                                       start_new_session=True)
-        self.started.append((process, log))
-        return process
+    def start(self, executable: str, parameters: dict[str, Any]) -> subprocess.Popen:
+        """Start without waiting for readiness (some tests expect the node to exit at once)."""
+        same = sum(1 for node in self.started.values() if node.command[0].endswith(f"/{executable}"))
+        name = executable if same == 0 else f"{executable}_{same}"  # one log file per process
+        node = self.harness.start(executable, name=name, parameters=parameters)
+        self.started[node.process.pid] = node
+        return node.process
 
     def log(self, process: subprocess.Popen) -> str:
-        return next(log.read_text(errors="replace") for p, log in self.started if p is process)
+        return self.started[process.pid].log(tail_chars=1_000_000)
 
-    @staticmethod
-    def stop(process: subprocess.Popen, timeout_s: float = 10.0) -> int:
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            if process.poll() is not None:
-                break
-            with contextlib.suppress(ProcessLookupError):
-                os.killpg(process.pid, sig)
-            with contextlib.suppress(subprocess.TimeoutExpired):
-                process.wait(timeout_s)
-        if process.poll() is None:
-            os.killpg(process.pid, signal.SIGKILL)
-            process.wait()
-        return process.returncode
-
-    def close(self) -> None:
-        for process, _ in reversed(self.started):
-            self.stop(process, timeout_s=3.0)
+    def stop(self, process: subprocess.Popen) -> int:
+        """SIGINT, then SIGTERM, then SIGKILL (the harness's order); the exit code."""
+        return self.harness.stop(self.started[process.pid])
 
 
 @pytest.fixture
-def nodes(bag_domain: int, tmp_path: Path) -> Iterator[NodeProcesses]:
-    n = NodeProcesses(bag_domain, tmp_path)
-    yield n
-    n.close()
+def nodes(harness: Harness) -> NodeProcesses:
+    return NodeProcesses(harness)
 
 
 # ------------------------------------------------------------------ helpers

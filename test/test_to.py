@@ -63,6 +63,35 @@ def test_clearance_half_spaces_are_conservative(grid):
                 assert sphere_distance(probe, 0.02, nearest)[0] >= -1e-9
 
 
+@pytest.mark.slow
+def test_exact_hessian_matches_casadi_differentiation(robot, monkeypatch):
+    """The compiled per-stage curvature, assembled, equals casadi's own Hessian of the Lagrangian."""
+    import casadi as cs
+
+    from rebar_planner.core.to.transcription import TransitionProblem
+
+    params = TOParameters(knots=3)
+    compiled = TransitionProblem(robot, params)
+    monkeypatch.setenv("REBAR_TO_NO_COMPILE", "1")
+    interpreted = TransitionProblem(robot, params)
+    assert compiled.compiled and not interpreted.compiled
+    nlp = interpreted.nlp
+    lam_f, lam_g = cs.MX.sym("lam_f"), cs.MX.sym("lam_g", nlp["g"].shape[0])
+    lagrangian = lam_f * nlp["f"] + cs.dot(lam_g, nlp["g"])
+    reference = cs.Function("reference", [interpreted.w_symbol, interpreted.p_symbol, lam_f, lam_g],
+                            [cs.hessian(lagrangian, interpreted.w_symbol)[0]])
+    rng = np.random.default_rng(3)
+    for _ in range(3):
+        w = rng.normal(scale=0.2, size=interpreted.n_w)
+        p = rng.normal(size=interpreted.p_symbol.shape[0])
+        lam = rng.normal(size=nlp["g"].shape[0])
+        expected = reference(w, p, 0.7, lam).full()
+        assert np.abs(compiled.exact_hessian(False)(w, p, 0.7, lam).full() - expected).max() <= 1e-9
+        assert np.abs(interpreted.exact_hessian(False)(w, p, 0.7, lam).full() - expected).max() <= 1e-9
+        upper = compiled.exact_hessian(True)(w, p, 0.7, lam).full()
+        assert np.allclose(upper, np.triu(expected), atol=1e-9)
+
+
 def test_inconsistent_modes_are_rejected(robot, grid):
     lead = straight_lead(robot, grid, 2)
     source, destination = lead.modes[0], lead.modes[1]

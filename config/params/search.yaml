@@ -13,7 +13,7 @@
         lateral_margin_m: 0.03        # a foot stays this far on its own side of the body centre line
         longitudinal_margin_m: 0.05   # ... and in its own (front / rear) half of the body
         min_knee_height_m: 0.03       # knee above the ground
-        max_extension_fraction: 0.85  # hip-to-foot distance / longest sampled one
+        max_extension_fraction: 0.75  # hip-to-foot distance / longest sampled one
     mode_graph:
       footfall_sequence: [RL, FL, RR, FR]
       slice_width_m: 0.05          # coparameter slice length along a bar
@@ -24,6 +24,7 @@
       min_front_rear_gap_m: 0.2    # at touch-down, front feet stay this far ahead of the rear feet
       min_left_right_gap_m: 0.15   # ... and left feet this far left of the right feet
       max_yaw_step_rad: 0.25       # the fitted torso yaw turns at most this much per transition
+      min_bar_clearance_m: 0.005   # a foothold's foot sphere keeps this far from every other bar (crossings)
     search:
       w_D: 0.2                     # experience distribution weight (ours: D reaches ~1 after failures)
       w_d: 1.0                     # CoM distance weight, per m

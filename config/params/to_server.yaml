@@ -5,7 +5,7 @@
     service_name: solve_transition   # relative: remap or set per process (several may run)
     robot_file: ""                   # empty: config/robot/go1.yaml
     solver: ipopt                    # sqp | ipopt | fatrop
-    hessian: gauss-newton            # gauss-newton | exact (exact: interpreted, slow)
+    hessian: exact                   # exact | gauss-newton (drops constraint curvature: stalls on hard steps)
     horizon_s: 0.5                   # T
     knots: 50                        # N
     max_iterations: 250              # in all, over every attempt and clearance round
@@ -17,6 +17,8 @@
     clearance_slots: 4
     clearance_activation_m: 0.15
     clearance_rounds: 2
+    landing_clearance_m: 0.003       # touch-down gap to other bars and obstacles (the next lift-off starts there)
+    balance_com: true                # x_des keeps the CoM over the stance triangles
     cost_max: 10000.0                # J_max
     tolerance: 1.0e-6
     dual_tolerance: 1.0e-2
@@ -41,3 +43,4 @@
       min_base_height_m: 0.18
       max_base_height_m: 0.40
       max_tilt_rad: 0.35
+      base_tilt_weight: 100.0        # step metric: a base roll/pitch costs 100x a shift (shift, do not tilt)

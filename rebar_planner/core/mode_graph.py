@@ -48,6 +48,7 @@ class ModeGraphParameters:
     min_front_rear_gap_m: float = 0.2  # at touch-down, front feet stay this far ahead of rear feet (base x)
     min_left_right_gap_m: float = 0.15  # ... and left feet this far left of right feet (base y)
     max_yaw_step_rad: float = 0.25  # the fitted torso yaw turns at most this much per transition
+    min_bar_clearance_m: float = 0.005  # a foothold's foot sphere keeps this far from every other bar
 
     @classmethod
     def from_dict(cls, data: dict[str, Any] | None) -> ModeGraphParameters:
@@ -67,7 +68,7 @@ class ModeGraphParameters:
         if sorted(seq) != sorted(LEGS):
             raise ValueError(f"footfall_sequence must name each of {LEGS} once, got {seq}")
         for name in ("slice_width_m", "goal_tolerance_m", "max_com_step_m", "min_foot_separation_m",
-                     "min_front_rear_gap_m", "min_left_right_gap_m", "max_yaw_step_rad"):
+                     "min_front_rear_gap_m", "min_left_right_gap_m", "max_yaw_step_rad", "min_bar_clearance_m"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
                 raise ValueError(f"mode_graph.{name} must be a positive number, got {value!r}")
@@ -203,13 +204,29 @@ class ModeGraph:
             bar_ids.append(np.full(n, bar.id))
             chis.append(centres)
             points.append(bar.point_at(centres))
-        self.slice_bar_ids = np.concatenate(bar_ids).astype(int)
-        self.slice_chis = np.concatenate(chis)
-        self.slice_points = np.concatenate(points)
+        bar_ids, chis, points = np.concatenate(bar_ids).astype(int), np.concatenate(chis), np.concatenate(points)
+        clear = self.bar_clearance(bar_ids, points) >= self.params.min_bar_clearance_m
+        self.slice_bar_ids, self.slice_chis, self.slice_points = bar_ids[clear], chis[clear], points[clear]
         self._bar_start = np.array([bar.start for bar in self.grid.bars])
         self._bar_end = np.array([bar.end for bar in self.grid.bars])
         self._bar_ids = np.array([bar.id for bar in self.grid.bars])
         self._slice_tree = cKDTree(self.slice_points[:, :2])
+
+    def bar_clearance(self, bar_ids: np.ndarray, points: np.ndarray) -> np.ndarray:
+        """Gap (m) between the foot sphere resting on each bar-axis point and the nearest other bar.
+
+        Near a crossing a foot on the lower bar would touch the upper one: such slices are no
+        footholds (the TO could not land or lift off there without touching it).
+        """
+        centres = points + np.array([0.0, 0.0, self.stance.foot_above_bar_m])
+        gap = np.full(len(points), np.inf)
+        foot_radius = self.stance.foot_above_bar_m - 0.5 * self.grid.bar_diameter_m
+        for bar in self.grid.bars:
+            d = bar.end - bar.start
+            t = np.clip((centres - bar.start) @ d / float(d @ d), 0.0, 1.0)
+            distance = np.linalg.norm(centres - (bar.start + t[:, None] * d), axis=1) - 0.5 * bar.diameter_m
+            gap = np.where(bar_ids == bar.id, gap, np.minimum(gap, distance - foot_radius))
+        return gap
 
     def slice_index(self, bar_id: int, coparameter: float) -> int:
         """Index of the slice of bar ``bar_id`` that holds ``coparameter``."""

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from rebar_planner.core.accumulate import EdgeWeight, TransitionOutcome, TransitionSolver
+from rebar_planner.core.balance import polygon_centroid
 from rebar_planner.core.grid import Pose2D, RebarGrid
 from rebar_planner.core.mode_graph import ModeGraph
 from rebar_planner.core.modes import Foothold, Lead, Mode
@@ -69,7 +70,8 @@ class GridPlanner:
                                                         self.grid.bar(f.bar_id).diameter_m) for f in footholds}
 
     def start_state(self, lead: Lead, projection: ProjectionParameters | None = None) -> np.ndarray:
-        """TO state [q, h] standing still on the lead's four start footholds (contact projection)."""
+        """TO state [q, h] standing still on the lead's four start footholds (contact projection),
+        with the CoM over the centroid of the first swing's support triangle (ready to lift)."""
         targets = self.foot_targets(lead.start_footholds)
         feet = np.array([targets[leg] for leg in self.robot.legs])
         base_xy = feet[:, :2].mean(axis=0)
@@ -77,7 +79,9 @@ class GridPlanner:
         yaw = float(np.arctan2(*(front - rear)[::-1]))
         q0 = self.robot.nominal_configuration(base_xy[0], base_xy[1], yaw, ground_z=float(feet[:, 2].mean())
                                               - self.robot.config.foot_radius_m)
-        result = project_to_contacts(self.robot, q0, targets, params=projection or ProjectionParameters())
+        support = np.array([targets[leg] for leg in lead.modes[0].family.stance_legs])[:, :2]
+        result = project_to_contacts(self.robot, q0, targets, params=projection or ProjectionParameters(),
+                                     com_xy=polygon_centroid(support)[0])
         if not result.success:
             raise StartStateError(f"cannot stand on the start footholds: {result.message}")
         return np.concatenate([result.configuration, np.zeros(6)])
@@ -95,6 +99,22 @@ class GridPlanner:
             measured = bar.closest_coparameter(lifted)
             chis.append(measured if bar.distance_to(lifted) < 0.01 else chi)  # a foot in the air keeps its plan
         return Mode(mode.family, tuple(chis))
+
+    def executed_lead(self, lead: Lead, segments: list) -> Lead:
+        """``lead`` with each mode's coparameters where the solved trajectory segments put the feet.
+
+        The TO chooses each landing coparameter, so the searched modes are only where the
+        feet were meant to go; mode i is aligned to the first knot of segment i (the last
+        mode to the end of the last segment).
+        """
+        if len(segments) != len(lead.modes) - 1:
+            raise ValueError(f"{len(lead.modes)} modes need {len(lead.modes) - 1} segments, got {len(segments)}")
+        starts = [np.concatenate([seg.base_pose[0], seg.joint_positions[0]]) for seg in segments]
+        if segments:
+            starts.append(np.concatenate([segments[-1].base_pose[-1], segments[-1].joint_positions[-1]]))
+        modes = tuple(self.aligned(mode, q) for mode, q in zip(lead.modes, starts, strict=True)) if segments \
+            else lead.modes
+        return Lead(lead.start_footholds, modes, lead.cost)
 
     def consistent_solver(self, solve: TransitionSolver) -> TransitionSolver:
         """Wrap a solver so each request's stance coparameters match the state it starts from."""

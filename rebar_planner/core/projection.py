@@ -35,6 +35,9 @@ class ProjectionParameters:
     min_base_height_m: float = 0.18  # above the mean foot-contact height
     max_base_height_m: float = 0.40
     max_tilt_rad: float = 0.35  # roll and pitch
+    # Metric of the least-norm steps: a base roll or pitch (rad) costs this many times a base
+    # translation (m) or a joint angle (rad), so the body shifts rather than tilts to reach.
+    base_tilt_weight: float = 100.0
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> ProjectionParameters:
@@ -106,11 +109,14 @@ def nominal_base_pose(robot: RobotModel, foot_targets: np.ndarray) -> tuple[np.n
 
 def project_to_contacts(robot: RobotModel, q_init: np.ndarray, fixed: dict[str, np.ndarray],
                         on_bar: BarConstraint | None = None,
-                        params: ProjectionParameters = DEFAULT_PARAMETERS) -> ProjectionResult:
+                        params: ProjectionParameters = DEFAULT_PARAMETERS,
+                        com_xy: np.ndarray | None = None) -> ProjectionResult:
     """Project ``q_init`` so the ``fixed`` feet sit on their targets and ``on_bar``'s foot on its bar.
 
-    Targets are foot-frame (sphere-centre) positions, m. Damped Gauss-Newton in the tangent
-    space, with joints clamped to their limits and the bar coparameter to [0, 1].
+    Targets are foot-frame (sphere-centre) positions, m; ``com_xy`` (m), when given, also
+    places the CoM over that ground point (balance over a support polygon). Damped
+    Gauss-Newton in the tangent space, with joints clamped to their limits and the bar
+    coparameter to [0, 1].
     """
     legs = list(robot.legs)
     fixed_ids = [legs.index(leg) for leg in fixed]
@@ -120,15 +126,19 @@ def project_to_contacts(robot: RobotModel, q_init: np.ndarray, fixed: dict[str, 
     q = np.array(q_init, dtype=float)
     nv = robot.nv
     n_var = nv + (1 if on_bar is not None else 0)
+    inverse_metric = np.ones(n_var)
+    inverse_metric[3:5] = 1.0 / params.base_tilt_weight  # free-flyer angular velocity about local x, y
     residual = np.inf
     for iteration in range(params.max_iterations + 1):
-        r, J = _residual_and_jacobian(robot, q, fixed_ids, targets, bar_id, on_bar, chi, n_var)
+        r, J = _residual_and_jacobian(robot, q, fixed_ids, targets, bar_id, on_bar, chi, n_var, com_xy)
         residual = float(np.abs(r).max()) if r.size else 0.0
         if residual <= params.tolerance_m:
             return _check_bounds(robot, q, chi if on_bar is not None else None, residual, iteration, params)
         if iteration == params.max_iterations:
             break
-        step = -np.linalg.solve(J.T @ J + params.damping * np.eye(n_var), J.T @ r)
+        # Damped least-norm step in the metric W: -W^-1 J^T (J W^-1 J^T + damping I)^-1 r.
+        step = -inverse_metric * (J.T @ np.linalg.solve((J * inverse_metric) @ J.T + params.damping * np.eye(len(r)),
+                                                        r))
         largest = np.abs(step).max()
         if largest > params.max_step:
             step *= params.max_step / largest
@@ -143,7 +153,7 @@ def project_to_contacts(robot: RobotModel, q_init: np.ndarray, fixed: dict[str, 
 
 def _residual_and_jacobian(robot: RobotModel, q: np.ndarray, fixed_ids: list[int], targets: np.ndarray,
                            bar_id: int | None, on_bar: BarConstraint | None, chi: float,
-                           n_var: int) -> tuple[np.ndarray, np.ndarray]:
+                           n_var: int, com_xy: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     model, data = robot.model, robot.data
     pin.computeJointJacobians(model, data, q)
     pin.updateFramePlacements(model, data)
@@ -161,6 +171,11 @@ def _residual_and_jacobian(robot: RobotModel, q: np.ndarray, fixed_ids: list[int
         J = np.zeros((3, n_var))
         J[:, :robot.nv] = pin.getFrameJacobian(model, data, frame, pin.LOCAL_WORLD_ALIGNED)[:3]
         J[:, robot.nv] = -along
+        rows_J.append(J)
+    if com_xy is not None:
+        J = np.zeros((2, n_var))
+        J[:, :robot.nv] = pin.jacobianCenterOfMass(model, data, q)[:2]
+        rows_r.append(data.com[0][:2] - np.asarray(com_xy, dtype=float))
         rows_J.append(J)
     if not rows_r:
         return np.zeros(0), np.zeros((0, n_var))

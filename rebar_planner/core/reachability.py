@@ -48,7 +48,7 @@ class OutlierRules:
     lateral_margin_m: float = 0.03
     longitudinal_margin_m: float = 0.05
     min_knee_height_m: float = 0.03
-    max_extension_fraction: float = 0.85
+    max_extension_fraction: float = 0.75  # 0.85 let leads stretch stances until the TO sank the base
 
 
 @dataclass(frozen=True)

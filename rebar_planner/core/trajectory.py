@@ -44,7 +44,12 @@ class WholeBodyTrajectory:
 
     @staticmethod
     def concatenate(parts: list[WholeBodyTrajectory]) -> WholeBodyTrajectory:
-        """Join consecutive transition segments; each part's first knot repeats the last one's end."""
+        """Join consecutive transition segments; each part's first knot repeats the last one's end.
+
+        At a join the later part's knot is kept: the state is the same, and its forces and
+        joint velocities are the inputs applied from there on (the earlier part's last knot
+        only repeats its last input).
+        """
         if not parts:
             raise ValueError("no trajectory segments to concatenate")
         offset, times, starts = 0.0, [], []
@@ -53,12 +58,12 @@ class WholeBodyTrajectory:
             "foot_positions", "contact")}
         count = 0
         for i, part in enumerate(parts):
-            skip = 0 if i == 0 else 1
-            starts.append(max(count - 1, 0) if i else 0)
-            times.append(part.time_s[skip:] - part.time_s[0] + offset)
+            end = part.knots if i == len(parts) - 1 else part.knots - 1
+            starts.append(count)
+            times.append(part.time_s[:end] - part.time_s[0] + offset)
             for name, acc in chunks.items():
-                acc.append(getattr(part, name)[skip:])
-            count += part.knots - skip
-            offset = times[-1][-1]
+                acc.append(getattr(part, name)[:end])
+            count += end
+            offset += float(part.time_s[-1] - part.time_s[0])
         return WholeBodyTrajectory(np.concatenate(times), *(np.concatenate(chunks[n]) for n in chunks),
                                    joint_names=list(parts[0].joint_names), segment_starts=starts)

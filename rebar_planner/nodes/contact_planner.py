@@ -323,7 +323,7 @@ class ContactPlannerNode(Node):
         return response
 
     def _planned(self, response, grid: RebarGrid, planner: GridPlanner, trial, used_torso_path: bool):
-        plan = self._publish_lead(grid, planner, used_torso_path, trial.lead)
+        plan = self._publish_lead(grid, planner, used_torso_path, planner.executed_lead(trial.lead, trial.segments))
         trajectory = trajectory_to_msg(CoreTrajectory.concatenate(trial.segments), grid.frame_id)
         trajectory.header.stamp = plan.header.stamp
         self._trajectory_pub.publish(trajectory)

@@ -14,11 +14,13 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from rebar_planner.core.balance import balance_point, polygon_centroid
 from rebar_planner.core.grid import RebarGrid
 from rebar_planner.core.modes import Mode
 from rebar_planner.core.projection import (
     BarConstraint,
     ProjectionParameters,
+    ProjectionResult,
     nominal_base_pose,
     project_to_contacts,
     sample_configuration,
@@ -37,9 +39,15 @@ class TransitionGeometry:
     landing_start: np.ndarray  # foot-frame target at chi = 0 on the landing bar
     landing_end: np.ndarray  # ... at chi = 1
     landing_guess: float  # the destination mode's coparameter of the landing foot
+    next_swing_leg: str  # the destination mode's swing leg: it lifts off right after this transition
 
     def landing_target(self, chi: float) -> np.ndarray:
         return self.landing_start + chi * (self.landing_end - self.landing_start)
+
+    def balance_point(self, chi: float) -> np.ndarray:
+        """CoM ground point (m) balanced on this transition's stance and the next one's (core/balance.py)."""
+        shared = [t for leg, t in zip(self.stance_legs, self.stance_targets, strict=True) if leg != self.next_swing_leg]
+        return balance_point(self.stance_targets, np.array(shared), self.landing_target(chi))
 
 
 @dataclass
@@ -68,7 +76,7 @@ def transition_geometry(robot: RobotModel, grid: RebarGrid, source: Mode, destin
         swing_leg=swing, stance_legs=source.family.stance_legs, stance_targets=targets, landing_bar_id=bar_id,
         landing_start=robot.foot_target_above_bar(bar.start, bar.diameter_m),
         landing_end=robot.foot_target_above_bar(bar.end, bar.diameter_m),
-        landing_guess=destination.coparameter_of(swing))
+        landing_guess=destination.coparameter_of(swing), next_swing_leg=destination.family.swing_leg)
 
 
 def swing_spline(lift_off: np.ndarray, landing: np.ndarray, apex_height_m: float, knots: int) -> np.ndarray:
@@ -102,8 +110,10 @@ def default_lift_off(robot: RobotModel, grid: RebarGrid, geometry: TransitionGeo
 
 def desired_trajectory(robot: RobotModel, grid: RebarGrid, geometry: TransitionGeometry,
                        initial_configuration: np.ndarray | None, knots: int, dt_s: float, apex_height_m: float,
-                       rng: np.random.Generator, params: ProjectionParameters) -> DesiredTrajectory:
-    """Project sampled configurations onto both modes and build x_des between them."""
+                       rng: np.random.Generator, params: ProjectionParameters,
+                       balance: bool = True) -> DesiredTrajectory:
+    """Project sampled configurations onto both modes and build x_des between them; with
+    ``balance`` the projections also put the CoM over the stance (TransitionGeometry.balance_point)."""
     legs = list(robot.legs)
     swing = legs.index(geometry.swing_leg)
     fixed = dict(zip(geometry.stance_legs, geometry.stance_targets, strict=True))
@@ -115,23 +125,27 @@ def desired_trajectory(robot: RobotModel, grid: RebarGrid, geometry: TransitionG
     feet = np.zeros((4, 3))
     for leg, target in fixed.items():
         feet[legs.index(leg)] = target
-    feet[swing] = lift_off
-    base, yaw = nominal_base_pose(robot, feet)
-    source = project_to_contacts(robot, sample_configuration(robot, rng, base, yaw, params),
-                                 {**fixed, geometry.swing_leg: lift_off}, None, params)
-    if not source.success:
-        return DesiredTrajectory(False, f"source mode: {source.message}")
+    if initial_configuration is None:
+        feet[swing] = lift_off
+        base, yaw = nominal_base_pose(robot, feet)
+        source = _project_balanced(robot, sample_configuration(robot, rng, base, yaw, params),
+                                   {**fixed, geometry.swing_leg: lift_off}, None, params,
+                                   polygon_centroid(geometry.stance_targets[:, :2])[0] if balance else None)
+        if not source.success:
+            return DesiredTrajectory(False, f"source mode: {source.message}")
+        q_start = source.configuration
+    else:
+        q_start = np.asarray(initial_configuration, float)
 
     feet[swing] = geometry.landing_target(geometry.landing_guess)
     base, yaw = nominal_base_pose(robot, feet)
     on_bar = BarConstraint(geometry.swing_leg, geometry.landing_start, geometry.landing_end, geometry.landing_guess)
-    destination = project_to_contacts(robot, sample_configuration(robot, rng, base, yaw, params), fixed, on_bar,
-                                      params)
+    destination = _project_balanced(robot, sample_configuration(robot, rng, base, yaw, params), fixed, on_bar,
+                                    params, geometry.balance_point(geometry.landing_guess) if balance else None)
     if not destination.success:
         return DesiredTrajectory(False, f"destination mode: {destination.message}")
     chi = float(destination.coparameter)
 
-    q_start = source.configuration if initial_configuration is None else np.asarray(initial_configuration, float)
     path = swing_spline(lift_off, geometry.landing_target(chi), apex_height_m, knots)
     interp = ProjectionParameters(**{**params.__dict__, "max_iterations": 15, "tolerance_m": 1e-6})
     qs = [q_start]
@@ -145,6 +159,15 @@ def desired_trajectory(robot: RobotModel, grid: RebarGrid, geometry: TransitionG
     qs = np.array(qs)
     momenta = centroidal_momenta(robot, qs, dt_s)
     return DesiredTrajectory(True, "projected", qs, momenta, path, chi, q_start)
+
+
+def _project_balanced(robot: RobotModel, q: np.ndarray, fixed: dict[str, np.ndarray], on_bar: BarConstraint | None,
+                      params: ProjectionParameters, com_xy: np.ndarray | None) -> ProjectionResult:
+    """Contact projection with the CoM over ``com_xy``; without that target where it cannot be met."""
+    result = project_to_contacts(robot, q, fixed, on_bar, params, com_xy=com_xy)
+    if com_xy is not None and not result.success:
+        result = project_to_contacts(robot, q, fixed, on_bar, params)
+    return result
 
 
 def centroidal_momenta(robot: RobotModel, configurations: np.ndarray, dt_s: float) -> np.ndarray:

@@ -1,10 +1,10 @@
 """casadi NLP solvers for the transition TO: ipopt, SQP (sqpmethod + OSQP) and fatrop.
 
 Each method gets one casadi solver per iteration budget, built on first use from the
-``TransitionProblem``'s NLP. With the compiled (first-order) stage functions the Hessian
-is Gauss-Newton: the cost's constant Hessian, passed as ``hess_lag``; ipopt then stops at
-a feasible point whose cost has settled (its acceptable-level test), since the duals
-converge slowly without constraint curvature.
+``TransitionProblem``'s NLP. The Lagrangian Hessian is passed as ``hess_lag``: exact, from
+the compiled per-stage curvature functions, or Gauss-Newton (the cost's constant Hessian);
+with Gauss-Newton ipopt stops at a feasible point whose cost has settled (its
+acceptable-level test), since the duals converge slowly without constraint curvature.
 """
 
 from __future__ import annotations
@@ -39,26 +39,29 @@ class NlpSolvers:
         self._solvers: dict[tuple[str, int], cs.Function] = {}
 
     def options(self, method: str, max_iterations: int) -> tuple[str, dict]:
-        tol = self.problem.params.tolerance
+        params = self.problem.params
+        tol, dual_tol = params.tolerance, params.dual_tolerance
         common = {"print_time": bool(os.environ.get("REBAR_TO_PRINT_LEVEL")), "calc_lam_p": False}
-        gauss_newton = self.problem.params.hessian == "gauss-newton"
-        dual_tol = self.problem.params.dual_tolerance
+        exact = params.hessian == "exact"
         if method == "ipopt":
-            if gauss_newton:
-                common["hess_lag"] = self.problem.gauss_newton_hessian(upper_triangular=True)
-            return "ipopt", {**common, "ipopt": {
-                "max_iter": max_iterations, "print_level": int(os.environ.get("REBAR_TO_PRINT_LEVEL", "0")),
-                "sb": "yes", "tol": dual_tol,
-                "dual_inf_tol": dual_tol, "compl_inf_tol": 1e-4, "constr_viol_tol": tol,
+            common["hess_lag"] = (self.problem.exact_hessian(upper_triangular=True) if exact
+                                  else self.problem.gauss_newton_hessian(upper_triangular=True))
+            ipopt = {"max_iter": max_iterations, "print_level": int(os.environ.get("REBAR_TO_PRINT_LEVEL", "0")),
+                     "sb": "yes", "tol": dual_tol, "dual_inf_tol": dual_tol, "compl_inf_tol": 1e-4,
+                     "constr_viol_tol": tol, "mu_strategy": "adaptive", "mu_init": 1e-3,
+                     "warm_start_init_point": "yes", "warm_start_bound_push": 1e-6,
+                     "warm_start_mult_bound_push": 1e-6}
+            if not exact:
                 # Gauss-Newton is slow in the duals: accept a feasible point whose cost has settled.
-                "acceptable_iter": 3, "acceptable_tol": 1e6, "acceptable_dual_inf_tol": 1e10,
-                "acceptable_constr_viol_tol": tol, "acceptable_compl_inf_tol": 1e-3,
-                "acceptable_obj_change_tol": 1e-5, "mu_strategy": "adaptive",
-                "warm_start_init_point": "yes", "warm_start_bound_push": 1e-6, "warm_start_mult_bound_push": 1e-6,
-                "mu_init": 1e-3}}
+                ipopt.update({"acceptable_iter": 3, "acceptable_tol": 1e6, "acceptable_dual_inf_tol": 1e10,
+                              "acceptable_constr_viol_tol": tol, "acceptable_compl_inf_tol": 1e-3,
+                              "acceptable_obj_change_tol": 1e-5})
+            return "ipopt", {**common, "ipopt": ipopt}
         if method == "sqp":
-            if gauss_newton:
-                common["hess_lag"] = self.problem.gauss_newton_hessian(upper_triangular=False)
+            common["hess_lag"] = (self.problem.exact_hessian(upper_triangular=False) if exact
+                                  else self.problem.gauss_newton_hessian(upper_triangular=False))
+            if exact:  # OSQP needs a convex QP: clip the Hessian's negative eigenvalues
+                common.update({"convexify_strategy": "eigen-clip", "convexify_margin": 1e-6})
             # OSQP was the fastest of casadi's QP plugins on this QP (proxqp about 10x slower).
             return "sqpmethod", {**common, "max_iter": max_iterations, "print_header": False, "print_iteration": False,
                                  "print_status": False, "tol_pr": tol, "tol_du": dual_tol, "min_step_size": 1e-12,
@@ -68,10 +71,10 @@ class NlpSolvers:
                                                    "osqp": {"eps_abs": 1e-6, "eps_rel": 1e-6, "max_iter": 4000,
                                                             "polish": True, "verbose": False}}}
         if method == "fatrop":
-            if self.problem.compiled is not None:
-                raise ValueError("solver 'fatrop' needs the Lagrangian Hessian, which casadi cannot form from the "
-                                 "compiled first-order stage functions (its fatrop plugin takes no hess_lag); use "
-                                 "ipopt or sqp, or run with REBAR_TO_NO_COMPILE=1 (interpreted, slow)")
+            if self.problem.compiled:
+                raise ValueError("solver 'fatrop' differentiates the NLP twice itself (its casadi plugin takes no "
+                                 "hess_lag), which the compiled stage functions do not support; use ipopt or sqp, "
+                                 "or run with REBAR_TO_NO_COMPILE=1 (interpreted, slow)")
             return "fatrop", {**common, "structure_detection": "auto", "expand": False,
                               "fatrop": {"max_iter": max_iterations, "print_level": 0, "tol": tol}}
         raise ValueError(f"unknown solver {method!r}; expected sqp, ipopt or fatrop")

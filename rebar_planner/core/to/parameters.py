@@ -28,13 +28,15 @@ class TOParameters:
     friction_coefficient: float = 0.5  # mu; the pyramid is inscribed in the cone
     gravity_mps2: float = 9.81
     swing_apex_height_m: float = 0.08  # spline apex above the higher of lift-off and landing
+    balance_com: bool = True  # x_des keeps the CoM over the stance triangles (core/balance.py)
     clearance_slots: int = 4  # supporting half-spaces per knot for the swing foot
     clearance_activation_m: float = 0.15  # objects farther than this from the swing foot are skipped
     clearance_rounds: int = 2  # re-linearisations of the clearance constraints
+    landing_clearance_m: float = 0.003  # touch-down keeps this gap to other bars and obstacles (next lift-off)
     cost_max: float = 1.0e4  # J_max: a larger optimal cost is reported COST_ABOVE_MAX
     solver: str = "ipopt"  # sqp | ipopt | fatrop
-    hessian_regularization: float = 0.0  # added to the Gauss-Newton Hessian's diagonal
-    hessian: str = "gauss-newton"  # gauss-newton | exact (exact needs the interpreted functions)
+    hessian_regularization: float = 0.0  # added to the Lagrangian Hessian's diagonal
+    hessian: str = "exact"  # exact (compiled per-stage curvature) | gauss-newton (cost Hessian only)
     tolerance: float = 1e-6  # NLP primal feasibility tolerance
     dual_tolerance: float = 1e-2  # stationarity tolerance (Gauss-Newton converges slowly in the duals)
     # Weights of eq. 9 (diagonal Q, R, Q_f), per state / input block.

@@ -52,6 +52,10 @@ class TransitionResult:
     decision: np.ndarray | None = field(default=None, repr=False)  # raw NLP solution, for warm starts
 
 
+def _skew(v: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
 def state_from_configuration(q: np.ndarray, h: np.ndarray, chi: float) -> np.ndarray:
     """TO state [h, p_b, euler_zyx, q_j, chi] from a pinocchio configuration and momentum."""
     return np.concatenate([h, q[:3], euler_zyx_from_quaternion(q[3:7]), q[7:], [chi]])
@@ -181,7 +185,7 @@ class TransitionSolver:
         robot, p, problem = self.robot, self.params, self.problem
         rng = np.random.default_rng(seed)
         desired = desired_trajectory(robot, grid, geometry, q0, p.knots, p.dt_s, p.swing_apex_height_m, rng,
-                                     self.projection)
+                                     self.projection, balance=p.balance_com)
         if not desired.success:
             return desired, None, 0, [], -1
         h0 = initial_state[robot.nq:robot.nq + 6] if initial_state is not None else np.zeros(6)
@@ -222,11 +226,31 @@ class TransitionSolver:
             return problem.pack(xs, us)
         us = np.zeros((problem.N, layout.nu))
         legs = list(self.robot.legs)
-        weight = self.problem.sym.mass_kg * self.params.gravity_mps2 / 3.0
-        for leg in geometry.stance_legs:
-            us[:, 3 * legs.index(leg) + 2] = weight
+        stance = [legs.index(leg) for leg in geometry.stance_legs]
+        forces = self._momentum_rate_forces(xdes, stance)
+        for j, leg in enumerate(stance):
+            us[:, 3 * leg:3 * leg + 3] = forces[:, j]
         us[:, layout.joint_velocities] = np.diff(xdes[:, layout.joints], axis=0) / self.params.dt_s
         return problem.pack(xdes, us)
+
+    def _momentum_rate_forces(self, xdes: np.ndarray, stance: list[int]) -> np.ndarray:
+        """Stance forces (N, 3, 3) that produce x_des's momentum rate (eq. 10), least-norm per knot.
+
+        A guess that already satisfies the centroidal dynamics leaves the solver only the
+        kinematics to fix; equal thirds of the weight would not carry x_des's accelerations.
+        """
+        robot, p = self.robot, self.params
+        mass = self.problem.sym.mass_kg
+        foot_drop = np.array([0.0, 0.0, robot.config.foot_radius_m])
+        forces = np.zeros((len(xdes) - 1, len(stance), 3))
+        for k in range(len(xdes) - 1):
+            q = configuration_from_state(xdes[k], robot.nj)[0]
+            arms = robot.foot_positions(q)[stance] - foot_drop - robot.com(q)
+            rate = (xdes[k + 1, :6] - xdes[k, :6]) / p.dt_s
+            rate[2] += mass * p.gravity_mps2
+            A = np.vstack([np.hstack([np.eye(3)] * len(stance)), np.hstack([_skew(a) for a in arms])])
+            forces[k] = np.linalg.lstsq(A, rate, rcond=None)[0].reshape(len(stance), 3)
+        return forces
 
     def _bounds(self, x0: np.ndarray, geometry) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         problem, layout, robot = self.problem, self.problem.layout, self.robot

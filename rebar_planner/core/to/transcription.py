@@ -69,10 +69,11 @@ class TransitionProblem:
         # Global parameters: Q, R, Q_f, stance selection S (3x4), swing selector s (4),
         # stance foot targets (3x3), landing segment ends a, b.
         self.n_global = 2 * nx + nu + 12 + 4 + 9 + 6
-        self.stage_fn, self.knot_fn, self.terminal_fn = self._stage_functions()
-        self.compiled = compile_functions([self.stage_fn, self.knot_fn, self.terminal_fn], robot.config.name)
-        if self.compiled is not None:
-            self.stage_fn, self.knot_fn, self.terminal_fn = self.compiled
+        functions, curvature = self._stage_functions()
+        compiled = compile_functions(functions, robot.config.name, without_derivatives=curvature)
+        self.compiled = compiled is not None
+        self.stage_fn, self.knot_fn, self.terminal_fn, *self.curvature_fns = (
+            compiled if compiled is not None else functions + curvature)
         self.nlp = self._build_nlp()
 
     # --- per-stage functions -------------------------------------------------------------
@@ -88,7 +89,8 @@ class TransitionProblem:
         out["targets"] = cs.reshape(out["targets"], 3, 3)  # column j: target of stance foot j
         return out
 
-    def _stage_functions(self) -> tuple[cs.Function, cs.Function, cs.Function]:
+    def _stage_functions(self) -> tuple[list[cs.Function], list[cs.Function]]:
+        """Stage, knot and terminal constraint functions, and the Hessians of their multiplier-weighted sums."""
         L, p = self.layout, self.params
         x, u = cs.SX.sym("x", L.nx), cs.SX.sym("u", L.nu)
         gp = cs.SX.sym("gp", self.n_global)
@@ -128,7 +130,21 @@ class TransitionProblem:
         landing = swing - (g["a"] + chi * (g["b"] - g["a"]))
         terminal = cs.Function("to_terminal", [x, gp], [landing], ["x", "gp"], ["landing"],
                                {"cse": True, "is_diff_in": [True, False]})
-        return stage, knot, terminal
+        # Constraint curvature for the exact Lagrangian Hessian; friction is linear in u and adds none.
+        lam_dynamics, lam_stance = cs.SX.sym("lam_dynamics", L.nx), cs.SX.sym("lam_stance", 9)
+        lam_clearance, lam_landing = cs.SX.sym("lam_clearance", self.M), cs.SX.sym("lam_landing", 3)
+        z = cs.vertcat(x, u)
+        stage_curvature = cs.Function(
+            "to_stage_curvature", [x, u, gp, lam_dynamics], [cs.hessian(cs.dot(lam_dynamics, x_next), z)[0]],
+            ["x", "u", "gp", "lam"], ["hess"], {"cse": True})
+        knot_curvature = cs.Function(
+            "to_knot_curvature", [x, planes, gp, lam_stance, lam_clearance],
+            [cs.hessian(cs.dot(lam_stance, stance) + cs.dot(lam_clearance, clearance), x)[0]],
+            ["x", "planes", "gp", "lam_stance", "lam_clearance"], ["hess"], {"cse": True})
+        terminal_curvature = cs.Function(
+            "to_terminal_curvature", [x, gp, lam_landing], [cs.hessian(cs.dot(lam_landing, landing), x)[0]],
+            ["x", "gp", "lam"], ["hess"], {"cse": True})
+        return [stage, knot, terminal], [stage_curvature, knot_curvature, terminal_curvature]
 
     # --- the NLP --------------------------------------------------------------------------
 
@@ -182,13 +198,64 @@ class TransitionProblem:
         return cs.Function("to_gauss_newton", [self.w_symbol, self.p_symbol, lam_f, lam_g], [H],
                            ["x", "p", "lam_f", "lam_g"], [name])
 
+    def exact_hessian(self, upper_triangular: bool) -> cs.Function:
+        """The Lagrangian's exact Hessian from the compiled per-stage curvature functions.
+
+        Block diagonal in the interleaved variables ``[x0, u0, x1, ..., xN]``: stage k's block
+        over (x_k, u_k) holds its dynamics curvature and knot k's stance and clearance
+        curvature (the dynamics rows are ``x_{k+1} - x_next``, hence the minus sign); the last
+        block holds knot N's and the landing constraint's.
+        """
+        L, N, M = self.layout, self.N, self.M
+        nx, nu = L.nx, L.nu
+        lam_f, lam_g = cs.MX.sym("lam_f"), cs.MX.sym("lam_g", self.nlp["g"].shape[0])
+        rows = self.multiplier_rows()
+
+        def columns(kind: str) -> cs.MX:  # (size, count): column j holds the multipliers of the j-th block
+            index = rows[kind]
+            return cs.reshape(lam_g[index.ravel().tolist()], index.shape[1], index.shape[0])
+
+        stage_fn, knot_fn, terminal_fn = self.curvature_fns
+        w_split = cs.vertsplit(self.w_symbol, [k * (nx + nu) for k in range(N)] + [N * (nx + nu), self.n_w])
+        xdes_size, planes_size, _ = self.p_sizes
+        planes = cs.reshape(self.p_symbol[xdes_size:xdes_size + planes_size], 4 * M, N + 1)
+        X = [w[:nx] for w in w_split]
+        U = [w[nx:] for w in w_split[:N]]
+        gp = self._gp_symbol
+        stage = cs.horzsplit(stage_fn.map(N, "serial")(cs.horzcat(*X[:N]), cs.horzcat(*U), gp, -columns("dynamics")),
+                             nx + nu)
+        knot = cs.horzsplit(knot_fn.map(N, "serial")(cs.horzcat(*X[1:]), planes[:, 1:], gp, columns("stance"),
+                                                       columns("clearance")), nx)
+        terminal = terminal_fn(X[N], gp, columns("landing"))
+        blocks = [stage[0]] + [stage[k] + cs.diagcat(knot[k - 1], cs.MX(nu, nu)) for k in range(1, N)]
+        blocks.append(knot[N - 1] + terminal)
+        weights = self._weights(gp)
+        cost = cs.diag(2.0 * lam_f * cs.vertcat(*([weights["Q"], weights["R"]] * N), weights["Qf"])
+                       + self.params.hessian_regularization)
+        H = cs.diagcat(*blocks) + cost
+        name = "triu_hess_gamma_x_x" if upper_triangular else "hess_gamma_x_x"
+        return cs.Function("to_exact_hessian", [self.w_symbol, self.p_symbol, lam_f, lam_g],
+                           [cs.triu(H) if upper_triangular else H], ["x", "p", "lam_f", "lam_g"], [name])
+
+    def multiplier_rows(self) -> dict[str, np.ndarray]:
+        """Rows of g by kind, (blocks, size): dynamics per stage, stance and clearance per knot 1..N, landing."""
+        rows: dict[str, list[np.ndarray]] = {}
+        start = 0
+        for kind, size in self.g_kinds:
+            rows.setdefault(kind, []).append(np.arange(start, start + size))
+            start += size
+        return {kind: np.array(index) for kind, index in rows.items()}
+
     # --- numeric helpers ------------------------------------------------------------------
 
     def constraint_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """Bounds on g: equalities (dynamics, stance, landing) and ``>= 0`` (friction, clearance)."""
+        """Bounds on g: equalities (dynamics, stance, landing) and ``>= 0`` (friction, clearance);
+        at touch-down the swing foot keeps ``landing_clearance_m`` from everything but its bar."""
         lbg, ubg = [], []
-        for kind, size in self.g_kinds:
-            lbg.append(np.zeros(size))
+        last_clearance = max(i for i, (kind, _) in enumerate(self.g_kinds) if kind == "clearance")
+        for i, (kind, size) in enumerate(self.g_kinds):
+            lower = self.params.landing_clearance_m if i == last_clearance else 0.0
+            lbg.append(np.full(size, lower))
             ubg.append(np.zeros(size) if kind in ("dynamics", "stance", "landing") else np.full(size, np.inf))
         return np.concatenate(lbg), np.concatenate(ubg)
 
