@@ -1,11 +1,14 @@
-"""Benchmark: TO solve time and iterations per transition of a straight case1 lead, per solver.
+"""Benchmark: TO solve time and iterations per transition of a case1 lead, per solver and Hessian.
 
-Warm-up (problem build, solver construction, one solve per solver), then repeated passes
-over the lead's transitions, each chained from the previous one's final state. Prints a
-table (median, p99, iterations, ratio against ipopt measured in the same run) and, as the
-last line, one JSON object.
+The lead is the graph search's first lead on case1 (no experience yet; ``--lead straight``:
+a hand-built straight lead). Warm-up (problem build, solver construction, one solve per
+row), then repeated passes over the lead's transitions, each chained from the previous
+one's final state (a pass stops at its first failure). Rows are ``solver:hessian``; the
+baseline is ipopt with the Gauss-Newton Hessian, measured in the same run. Prints a table
+(median, p99, iterations, ratio against the baseline) and, as the last line, one JSON object.
 
-    .venv/bin/python bench/to.py [--quick] [--solvers ipopt,sqp,fatrop] [--steps 4] [--repeats 3]
+    .venv/bin/python bench/to.py [--quick] [--rows ipopt:exact,ipopt:gauss-newton,sqp:exact,fatrop:exact]
+                                 [--steps 8] [--repeats 3] [--lead searched|straight]
 """
 
 from __future__ import annotations
@@ -27,12 +30,30 @@ from rebar_planner.core.to.parameters import TOParameters
 from rebar_planner.core.to.solve import TransitionSolver
 
 GRID = Path(__file__).resolve().parents[1] / "config" / "grids" / "case1.yaml"
-BASELINE = "ipopt"
+BASELINE = "ipopt:gauss-newton"
 
 
-def run_lead(solver: TransitionSolver, grid, modes, method: str, seed: int) -> list[dict]:
+def searched_lead(robot: RobotModel, grid, steps: int):
+    """The first ``steps`` transitions of the search's first lead and its start state."""
+    from rebar_planner.core.experience import Experience, ExperienceParameters
+    from rebar_planner.core.modes import Lead
+    from rebar_planner.core.planning import GridPlanner
+    from rebar_planner.core.reachability import load_or_fit_reachability
+    from rebar_planner.core.search import load_search_parameters
+    from rebar_planner.core.torso import plan_torso_path
+
+    params = load_search_parameters()
+    planner = GridPlanner(grid, robot, params, load_or_fit_reachability(robot, params.reachability))
+    experience = Experience.for_grid(grid, ExperienceParameters.from_yaml(
+        Path(__file__).resolve().parents[1] / "config" / "params" / "experience.yaml"), robot.nominal_foot_offsets)
+    lead = planner.search(experience.edge_weight, plan_torso_path(grid).points_xy).lead
+    lead = Lead(lead.start_footholds, lead.modes[:steps + 1], lead.cost)
+    return lead.modes, planner.start_state(lead)
+
+
+def run_lead(solver: TransitionSolver, grid, modes, method: str, seed: int, start=None) -> list[dict]:
     """Solve the lead's transitions in order; stop at the first failure (later ones have no start)."""
-    records, state, modes = [], None, list(modes)
+    records, state, modes = [], start, list(modes)
     for i in range(len(modes) - 1):
         result = solver.solve(grid, modes[i], modes[i + 1], state, seed=seed + i, solver=method)
         records.append({"transition": i, "success": result.success, "time_s": result.solve_time_s,
@@ -50,59 +71,70 @@ def percentile(values: list[float], q: float) -> float:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="one pass over a one-transition lead per solver")
-    parser.add_argument("--solvers", default="ipopt,sqp,fatrop")
-    parser.add_argument("--steps", type=int, default=4, help="transitions in the lead")
-    parser.add_argument("--repeats", type=int, default=3, help="passes over the lead per solver")
+    parser.add_argument("--quick", action="store_true", help="one pass over a two-transition lead per row")
+    parser.add_argument("--rows", default="ipopt:exact,ipopt:gauss-newton,sqp:exact,fatrop:exact",
+                        help="solver:hessian rows")
+    parser.add_argument("--steps", type=int, default=8, help="transitions in the lead")
+    parser.add_argument("--repeats", type=int, default=3, help="passes over the lead per row")
+    parser.add_argument("--lead", choices=["searched", "straight"], default="searched")
     args = parser.parse_args()
-    steps, repeats = (1, 1) if args.quick else (args.steps, args.repeats)
-    methods = [m.strip() for m in args.solvers.split(",") if m.strip()]
-    if BASELINE not in methods:
-        methods.insert(0, BASELINE)
+    steps, repeats = (2, 1) if args.quick else (args.steps, args.repeats)
+    rows = [r.strip() for r in args.rows.split(",") if r.strip()]
+    if BASELINE not in rows:
+        rows.append(BASELINE)
 
     robot, grid = RobotModel.from_yaml(), load_grid(GRID)
     started = time.perf_counter()
-    solver = TransitionSolver(robot, TOParameters())
+    solvers = {"exact": TransitionSolver(robot, TOParameters(hessian="exact"))}
     build_s = time.perf_counter() - started
-    modes = straight_lead(robot, grid, steps).modes
+    if args.lead == "searched":
+        modes, start = searched_lead(robot, grid, steps)
+    else:
+        modes, start = straight_lead(robot, grid, steps).modes, None
 
     results: dict[str, dict] = {}
-    for method in methods:
+    for row in rows:
+        method, _, hessian = row.partition(":")
+        hessian = hessian or "exact"
+        if hessian not in solvers:
+            solvers[hessian] = TransitionSolver(robot, TOParameters(hessian=hessian),
+                                                problem=solvers["exact"].problem)
+        solver = solvers[hessian]
         try:
-            run_lead(solver, grid, modes[:2], method, seed=1000)  # warm-up: builds this solver
+            run_lead(solver, grid, modes[:2], method, seed=1000, start=start)  # warm-up: builds this solver
         except Exception as exc:  # a solver that cannot even be built is reported, not fatal
-            results[method] = {"error": f"{type(exc).__name__}: {str(exc).splitlines()[0][:120]}"}
+            results[row] = {"error": f"{type(exc).__name__}: {str(exc).splitlines()[0][:120]}"}
             continue
         records = []
         for r in range(repeats):
-            records += run_lead(solver, grid, modes, method, seed=r * 100)
+            records += run_lead(solver, grid, modes, method, seed=r * 100, start=start)
         solved = [rec for rec in records if rec["success"]]
         times = [rec["time_s"] for rec in solved]
-        results[method] = {
+        results[row] = {
             "transitions": len(records), "solved": len(solved),
             "median_s": percentile(times, 50), "p99_s": percentile(times, 99),
             "median_iterations": percentile([rec["iterations"] for rec in solved], 50),
             "failures": sorted({rec["message"] for rec in records if not rec["success"]}),
         }
     base = results.get(BASELINE, {}).get("median_s", float("nan"))
-    print(f"TO per transition, case1 straight lead ({steps} transitions x {repeats} passes), "
+    print(f"TO per transition, case1 {args.lead} lead ({len(modes) - 1} transitions x {repeats} passes), "
           f"problem build {build_s:.1f} s")
-    print(f"{'solver':<8} {'solved':>9} {'median s':>9} {'p99 s':>8} {'iters':>6} {'vs ipopt':>9}")
-    for method, res in results.items():
+    print(f"{'solver:hessian':<20} {'solved':>9} {'median s':>9} {'p99 s':>8} {'iters':>6} {'vs base':>8}")
+    for row, res in results.items():
         if "error" in res:
-            print(f"{method:<8} error: {res['error']}")
+            print(f"{row:<20} error: {res['error']}")
             continue
         ratio = res["median_s"] / base if base == base and base > 0 else float("nan")
-        res["ratio_vs_ipopt"] = ratio
-        print(f"{method:<8} {res['solved']:>4}/{res['transitions']:<4} {res['median_s']:>9.3f} {res['p99_s']:>8.3f} "
-              f"{res['median_iterations']:>6.0f} {ratio:>9.2f}")
+        res["ratio_vs_baseline"] = ratio
+        print(f"{row:<20} {res['solved']:>4}/{res['transitions']:<4} {res['median_s']:>9.3f} {res['p99_s']:>8.3f} "
+              f"{res['median_iterations']:>6.0f} {ratio:>8.2f}")
         for failure in res["failures"]:
-            print(f"         failed: {failure}")
+            print(f"{'':<21}failed: {failure}")
     valid = {m: r for m, r in results.items() if "error" not in r and r["solved"]}
     best = min(valid, key=lambda m: valid[m]["median_s"]) if valid else BASELINE
     summary = {"bench": "to", "median_s": valid.get(best, {}).get("median_s"),
-               "p99_s": valid.get(best, {}).get("p99_s"), "best_solver": best, "build_s": build_s,
-               "solvers": results}
+               "p99_s": valid.get(best, {}).get("p99_s"), "best": best, "baseline": BASELINE, "build_s": build_s,
+               "rows": results}
     print(json.dumps(summary, default=lambda v: None if v != v else v))
 
 

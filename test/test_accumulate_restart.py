@@ -106,3 +106,25 @@ def test_killed_contact_planner_resumes_trials_from_the_store(harness, grid_file
     assert all(u[5] > last for u in updates_now[len(updates_at_kill):])
     with closing(sqlite3.connect(db)) as raw:
         assert raw.execute("PRAGMA integrity_check").fetchall() == [("ok",)]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("stop_signal", [signal.SIGTERM, signal.SIGINT])
+def test_contact_planner_stops_promptly_in_the_middle_of_accumulation(harness, grid_file, tmp_path, stop_signal):
+    """The to_server dies mid-solve, then the contact_planner gets a stop signal while its trial waits
+    on that answer: it ends in seconds, not after the request's timeout, committed trials intact."""
+    db = tmp_path / "experience.sqlite"
+    key = ExperienceKey.of(ROBOT, load_grid(grid_file("case1")))
+    start_planning_stack(harness, StackOptions(grid_file("case1"), db, servers=1, start_timeout_s=300.0,
+                                               contact_planner_parameters=PLANNER_PARAMETERS))
+    run_until_feedback(harness, FIRST_GOAL_TRIALS, 1, timeout_s=600.0)
+    planner = next(p for p in harness.processes if p.name == "contact_planner")
+    server = next(p for p in harness.processes if p.name.startswith("to_server"))
+    server.send_signal(signal.SIGKILL)
+    server.process.wait(10.0)
+    planner.send_signal(stop_signal)
+    planner.process.wait(15.0)  # raises TimeoutExpired if the unanswered solve holds the node up
+    trials, _ = committed(db, key)
+    assert [t["index"] for t in trials] == list(range(len(trials))) and trials
+    with closing(sqlite3.connect(db)) as raw:
+        assert raw.execute("PRAGMA integrity_check").fetchall() == [("ok",)]

@@ -168,6 +168,19 @@ def test_warm_start_from_the_same_edge(grid, solver, chained):
 
 
 @pytest.mark.slow
+def test_a_repeated_edge_starts_from_its_last_solution(robot, grid):
+    """The same transition again (another seed) warm-starts from the cached solution: fewer iterations."""
+    modes = straight_lead(robot, grid, 1).modes
+    fresh = TransitionSolver(robot, TOParameters(warm_start_cache=0))
+    cached = TransitionSolver(robot, TOParameters(), problem=fresh.problem)
+    first = cached.solve(grid, modes[0], modes[1], None, seed=0)
+    again = cached.solve(grid, modes[0], modes[1], None, seed=1)
+    cold = fresh.solve(grid, modes[0], modes[1], None, seed=1)
+    assert first.success and again.success and cold.success
+    assert again.iterations < cold.iterations
+
+
+@pytest.mark.slow
 def test_landing_bar_out_of_reach_fails_with_infinite_cost(robot, grid, solver):
     source = straight_lead(robot, grid, 1).modes[0]  # RL swings
     stance = (*(s for s in source.family.stance if s[0] != "FL"), ("RL", 20))

@@ -18,6 +18,8 @@
     clearance_activation_m: 0.15
     clearance_rounds: 2
     landing_clearance_m: 0.003       # touch-down gap to other bars and obstacles (the next lift-off starts there)
+    warm_start_cache: 256            # last solution per edge, reused as the first attempt's initial guess
+    warm_start_coparameter_digits: 4
     balance_com: true                # x_des keeps the CoM over the stance triangles
     cost_max: 10000.0                # J_max
     tolerance: 1.0e-6

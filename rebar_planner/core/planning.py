@@ -101,20 +101,26 @@ class GridPlanner:
         return Mode(mode.family, tuple(chis))
 
     def executed_lead(self, lead: Lead, segments: list) -> Lead:
-        """``lead`` with each mode's coparameters where the solved trajectory segments put the feet.
+        """``lead`` with each landed foot at the coparameter where the solved segments put it.
 
         The TO chooses each landing coparameter, so the searched modes are only where the
-        feet were meant to go; mode i is aligned to the first knot of segment i (the last
-        mode to the end of the last segment).
+        feet were meant to go. A foot that lands at the end of segment i keeps the
+        coparameter measured there in every later mode it stands in (mode 0 stands on the
+        lead's start footholds, where the start state was projected).
         """
         if len(segments) != len(lead.modes) - 1:
             raise ValueError(f"{len(lead.modes)} modes need {len(lead.modes) - 1} segments, got {len(segments)}")
-        starts = [np.concatenate([seg.base_pose[0], seg.joint_positions[0]]) for seg in segments]
-        if segments:
-            starts.append(np.concatenate([segments[-1].base_pose[-1], segments[-1].joint_positions[-1]]))
-        modes = tuple(self.aligned(mode, q) for mode, q in zip(lead.modes, starts, strict=True)) if segments \
-            else lead.modes
-        return Lead(lead.start_footholds, modes, lead.cost)
+        if not segments:
+            return lead
+        modes = [lead.modes[0]]  # the start state stands on the lead's start footholds
+        for mode, segment in zip(lead.modes[1:], segments, strict=True):
+            landed = modes[-1].family.swing_leg
+            end = np.concatenate([segment.base_pose[-1], segment.joint_positions[-1]])
+            measured = self.aligned(mode, end)
+            previous = dict(zip(modes[-1].family.stance_legs, modes[-1].coparameters, strict=True))
+            modes.append(Mode(mode.family, tuple(
+                measured.coparameter_of(leg) if leg == landed else previous[leg] for leg in mode.family.stance_legs)))
+        return Lead(lead.start_footholds, tuple(modes), lead.cost)
 
     def consistent_solver(self, solve: TransitionSolver) -> TransitionSolver:
         """Wrap a solver so each request's stance coparameters match the state it starts from."""

@@ -221,7 +221,8 @@ class ContactPlannerNode(Node):
                                                                            trials_completed=record.index + 1))
 
             accumulator = self._accumulator(grid, planner, torso_path, goal.use_torso_path, run_name, goal.seed,
-                                            feedback, lambda: goal_handle.is_cancel_requested)
+                                            feedback,
+                                            lambda: goal_handle.is_cancel_requested or not self.context.ok())
             outcome = accumulator.run(goal.trials)
             records = self.store.trials(accumulator.key, run_name)
             first = next((r["index"] for r in records if r["reached_goal"]), -1)

@@ -24,6 +24,9 @@ from rebar_planner.nodes.conversions import mode_to_msg, trajectory_from_msg
 SERVICE_TYPE = "rebar_msgs_py/srv/SolveTransition"
 
 
+_WAIT_SLICE_S = 0.2  # how often a blocked solve checks that the node is still running
+
+
 class NoTransitionServer(RuntimeError):
     """No SolveTransition server is up, or none answered in time."""
 
@@ -63,6 +66,7 @@ class TransitionClientPool:
                 ready = [n for n in self.servers() if n not in self._busy and self._client(n).service_is_ready()]
             if ready:
                 return ready
+            self._raise_if_shutting_down()
             if time.monotonic() > deadline:
                 raise NoTransitionServer(f"no SolveTransition server is up (waited {self.discovery_timeout_s} s)")
             time.sleep(0.05)
@@ -92,7 +96,10 @@ class TransitionClientPool:
             def settled() -> bool:
                 return any(r is not None and r.success for _, r in responses) or len(responses) == len(names)
 
-            done.wait_for(settled, timeout=self.request_timeout_s)
+            deadline = time.monotonic() + self.request_timeout_s
+            # In slices, so that a node shutting down (SIGINT, SIGTERM) is not held up by a pending solve.
+            while not done.wait_for(settled, timeout=_WAIT_SLICE_S) and time.monotonic() < deadline:
+                self._raise_if_shutting_down()
             answered = list(responses)
         elapsed = time.perf_counter() - started
         successes = [r for _, r in answered if r is not None and r.success]
@@ -104,6 +111,10 @@ class TransitionClientPool:
         # An infrastructure fault, not a transition's verdict: keep it out of the experience.
         raise NoTransitionServer(f"no answer within {self.request_timeout_s} s from {', '.join(names)} "
                                  f"({elapsed:.1f} s elapsed)")
+
+    def _raise_if_shutting_down(self) -> None:
+        if not self._node.context.ok():
+            raise NoTransitionServer("the node is shutting down")
 
     def _finished(self, name: str, future, responses: list, done: threading.Condition) -> None:
         with self._lock:

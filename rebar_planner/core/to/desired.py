@@ -4,7 +4,9 @@ A sampled configuration is projected onto the source mode (stance feet on their 
 points, the swing foot at its lift-off point) and onto the destination mode (the landing
 foot anywhere on its bar). Between them the swing foot follows a cubic spline from
 lift-off to landing over an apex; the rest of the body is interpolated and each knot is
-pulled back onto its contacts, which gives a kinematically consistent x_des.
+pulled back onto its contacts, which gives a kinematically consistent x_des. The
+destination projection also places the CoM over both this step's and the next step's
+support triangles (core/balance.py), so x_des stays statically balanced.
 """
 
 from __future__ import annotations

@@ -60,8 +60,8 @@ class NlpSolvers:
         if method == "sqp":
             common["hess_lag"] = (self.problem.exact_hessian(upper_triangular=False) if exact
                                   else self.problem.gauss_newton_hessian(upper_triangular=False))
-            if exact:  # OSQP needs a convex QP: clip the Hessian's negative eigenvalues
-                common.update({"convexify_strategy": "eigen-clip", "convexify_margin": 1e-6})
+            if exact:  # OSQP needs a convex QP (eigen-clip and eigen-reflect crash casadi 3.8.2 here)
+                common.update({"convexify_strategy": "regularize", "convexify_margin": 1e-6})
             # OSQP was the fastest of casadi's QP plugins on this QP (proxqp about 10x slower).
             return "sqpmethod", {**common, "max_iter": max_iterations, "print_header": False, "print_iteration": False,
                                  "print_status": False, "tol_pr": tol, "tol_du": dual_tol, "min_step_size": 1e-12,

@@ -28,6 +28,8 @@ class TOParameters:
     friction_coefficient: float = 0.5  # mu; the pyramid is inscribed in the cone
     gravity_mps2: float = 9.81
     swing_apex_height_m: float = 0.08  # spline apex above the higher of lift-off and landing
+    warm_start_cache: int = 256  # solutions kept (per solver) to warm-start the same edge again; 0: none
+    warm_start_coparameter_digits: int = 4  # coparameters rounded to this many digits to name an edge
     balance_com: bool = True  # x_des keeps the CoM over the stance triangles (core/balance.py)
     clearance_slots: int = 4  # supporting half-spaces per knot for the swing foot
     clearance_activation_m: float = 0.15  # objects farther than this from the swing foot are skipped

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import OrderedDict
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -102,6 +103,7 @@ class TransitionSolver:
         self.problem = problem if problem is not None else TransitionProblem(robot, params)
         self.solvers = NlpSolvers(self.problem)
         self._bodies_cache: dict[tuple[str, int], list] = {}
+        self._solved: OrderedDict[tuple, TransitionResult] = OrderedDict()  # last solution per edge, LRU
         layout = self.problem.layout
         nx, nu = layout.nx, layout.nu
         Q = np.zeros(nx)
@@ -117,6 +119,20 @@ class TransitionSolver:
         Qf[layout.momentum] = params.terminal_weight_momentum  # end near rest: the next transition starts here
         self.weights = (Q, R, Qf)
 
+    def _edge_key(self, grid: RebarGrid, source: Mode, destination: Mode) -> tuple:
+        """Which edge a request solves; coparameters rounded so a re-measured foothold is the same edge."""
+        digits = self.params.warm_start_coparameter_digits
+        return (grid.fingerprint(), source.family, tuple(round(c, digits) for c in source.coparameters),
+                destination.family, tuple(round(c, digits) for c in destination.coparameters))
+
+    def _remember(self, key: tuple, result: TransitionResult) -> None:
+        if self.params.warm_start_cache <= 0 or not result.success:
+            return
+        self._solved[key] = result
+        self._solved.move_to_end(key)
+        while len(self._solved) > self.params.warm_start_cache:
+            self._solved.popitem(last=False)
+
     def _bodies(self, grid: RebarGrid, landing_bar_id: int) -> list:
         key = (grid.fingerprint(), landing_bar_id)
         if key not in self._bodies_cache:
@@ -125,7 +141,11 @@ class TransitionSolver:
 
     def solve(self, grid: RebarGrid, source: Mode, destination: Mode, initial_state: np.ndarray | None = None,
               seed: int = 0, solver: str | None = None, warm_start: TransitionResult | None = None) -> TransitionResult:
-        """Trajectory from ``initial_state`` ([q, h]; None: projected) in ``source`` to ``destination``."""
+        """Trajectory from ``initial_state`` ([q, h]; None: projected) in ``source`` to ``destination``.
+
+        Without ``warm_start`` the first attempt starts from the last solution of the same edge,
+        if this solver has one (later attempts start from a fresh x_des).
+        """
         started = time.perf_counter()
         method = solver or self.params.solver
         if method not in SOLVERS:
@@ -160,6 +180,9 @@ class TransitionSolver:
                     return self._failure(INFEASIBLE, f"initial state: stance foot {leg} is {gap:.4f} m off its bar "
                                          f"{bar_id} in the source mode", started, method, geometry.landing_bar_id)
                 geometry.stance_targets[j] = on_bar
+        key = self._edge_key(grid, source, destination)
+        if warm_start is None:
+            warm_start = self._solved.get(key)
         iterations, outcome, desired = 0, None, None
         attempts = max(1, p.attempts)
         for attempt in range(attempts):
@@ -170,14 +193,17 @@ class TransitionSolver:
             if budget <= 0:
                 break
             desired, outcome, used, stance_ids, swing_id = self._attempt(
-                grid, geometry, q0, initial_state, seed + _SEED_STRIDE * attempt, method, budget, warm_start)
+                grid, geometry, q0, initial_state, seed + _SEED_STRIDE * attempt, method, budget,
+                warm_start if attempt == 0 else None)
             iterations += used
             if desired.success is False:
                 return self._failure(INFEASIBLE, f"contact projection failed: {desired.message}", started, method,
                                      geometry.landing_bar_id)
             if outcome.converged or "infeasib" in outcome.status.lower():
                 break
-        return self._result(outcome, desired, geometry, stance_ids, swing_id, iterations, started, method)
+        result = self._result(outcome, desired, geometry, stance_ids, swing_id, iterations, started, method)
+        self._remember(key, result)
+        return result
 
     def _attempt(self, grid: RebarGrid, geometry, q0: np.ndarray | None, initial_state: np.ndarray | None, seed: int,
                  method: str, budget: int, warm_start: TransitionResult | None):

@@ -1,0 +1,64 @@
+"""The grid planner's bookkeeping (core/planning.py): start state and the executed lead."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rebar_planner.core.balance import polygon_centroid
+from rebar_planner.core.experience import Experience
+from rebar_planner.core.modes import Lead
+from rebar_planner.core.planning import GridPlanner
+from rebar_planner.core.search import load_search_parameters
+from rebar_planner.core.to.solve import TransitionSolver
+
+
+@pytest.fixture(scope="module")
+def planner(robot_and_reach, case1_grid):
+    robot, reach = robot_and_reach
+    return GridPlanner(case1_grid, robot, load_search_parameters(), reach)
+
+
+@pytest.fixture(scope="module")
+def lead(planner):
+    return planner.search(Experience.for_grid(planner.grid).edge_weight, None).lead
+
+
+def test_start_state_stands_on_the_start_footholds_balanced_for_the_first_swing(planner, lead):
+    state = planner.start_state(lead)
+    robot = planner.robot
+    q = state[:robot.nq]
+    targets = planner.foot_targets(lead.start_footholds)
+    feet = robot.foot_positions(q)
+    for leg, foot in zip(robot.legs, feet, strict=True):
+        assert np.linalg.norm(foot - targets[leg]) < 1e-6
+    support = np.array([targets[leg] for leg in lead.modes[0].family.stance_legs])[:, :2]
+    assert robot.com(q)[:2] == pytest.approx(polygon_centroid(support)[0], abs=1e-6)
+    assert np.all(state[robot.nq:] == 0.0)
+
+
+@pytest.mark.slow
+def test_executed_lead_puts_each_landed_foot_where_the_to_landed_it(planner, lead):
+    """Two solved transitions: the landed foot's coparameter is the TO's, shared feet keep theirs."""
+    robot, grid = planner.robot, planner.grid
+    solver = TransitionSolver(robot)
+    short = Lead(lead.start_footholds, lead.modes[:3], lead.cost)
+    solve = planner.consistent_solver(lambda s, d, x: solver.solve(grid, s, d, x))
+    state, segments, landings = planner.start_state(short), [], []
+    for source, destination in zip(short.modes[:-1], short.modes[1:], strict=True):
+        result = solve(source, destination, state)
+        assert result.success, result.message
+        segments.append(result.trajectory)
+        landings.append(result.landing_coparameter)
+        state = result.final_state
+    executed = planner.executed_lead(short, segments)
+    assert executed.modes[0] == short.modes[0]
+    for i, (before, after) in enumerate(zip(executed.modes[:-1], executed.modes[1:], strict=True)):
+        landed = before.family.swing_leg
+        assert after.family == short.modes[i + 1].family
+        assert after.coparameter_of(landed) == pytest.approx(landings[i], abs=1e-5)
+        for leg in after.family.stance_legs:
+            if leg != landed:
+                assert after.coparameter_of(leg) == before.coparameter_of(leg)
+    with pytest.raises(ValueError, match="segments"):
+        planner.executed_lead(short, segments[:1])
