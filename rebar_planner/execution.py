@@ -1,8 +1,10 @@
 """Execution in the simulator, harness side: what `rebar demo` runs after planning (DESIGN sections 1 and 6).
 
 Starts the MuJoCo ``sim`` node (lockstep) and the ``controller`` node (sim time) for a grid,
-resets the robot to the grid's start, stands it up, sends the planned WholeBodyTrajectory
-through the controller's ``execute_trajectory`` action, follows its feedback, stops the
+resets the robot to the plan's own first knot (the sim's ``reset_configuration`` parameter) and
+holds it there for a moment (or, optionally, resets it to the grid's start and stands it up),
+sends the planned WholeBodyTrajectory through the controller's ``execute_trajectory`` action,
+follows its feedback, stops the
 controller, and turns the measured ``/odom`` and ``/joint_states`` into the tracking numbers
 of core/tracking.py (base RMS, landing errors; paper Fig. 8c). The recorder node is started
 here too, so that one bag holds the whole run.
@@ -19,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from rebar_planner.core.control.reference import held_end, held_start
 from rebar_planner.core.grid import RebarGrid
 from rebar_planner.core.modes import LEGS
 from rebar_planner.core.robot import RobotModel
@@ -27,6 +30,7 @@ from rebar_planner.core.trajectory import WholeBodyTrajectory
 from rebar_planner.harness import Harness, HarnessError, NodeProcess, find_executable, parameter_argument
 
 SIM_RESET_SERVICE = "/sim/reset"
+SIM_SET_PARAMETERS_SERVICE = "/sim/set_parameters"
 STAND_SERVICE = "/stand"
 STOP_SERVICE = "/stop"
 EXECUTE_ACTION = "/execute_trajectory"
@@ -40,9 +44,12 @@ class ExecutionError(RuntimeError):
 class ExecutionParameters:
     """How the run in the simulator is staged and judged (times in sim seconds unless named wall)."""
 
+    start_at_first_knot: bool = True  # reset to the plan's first configuration (False: grid start, stand up)
+    first_knot_hold_s: float = 1.0  # the first knot held, all feet in stance, before the planned motion
+    last_knot_hold_s: float = 0.0  # the last knot held after it (a TO plan touches down on its last knot)
     stand_settle_s: float = 2.0  # stand-up before the trajectory starts (the controller's stand-up and settle)
-    reset_settle_s: float = 0.05  # sim time after the reset before standing
-    contact_tolerance_m: float = 0.005  # a foot closer than this to a bar's surface (or the floor) is in contact
+    reset_settle_s: float = 0.05  # sim time after the reset before standing up or holding the first knot
+    contact_tolerance_m: float = 0.0005  # a foot closer than this to a bar's surface (or the floor) is in contact
     start_timeout_wall_s: float = 90.0  # per node start
     service_timeout_wall_s: float = 30.0
     sim_time_factor_wall: float = 40.0  # wall seconds allowed per sim second before the run is given up
@@ -78,7 +85,8 @@ class ExecutionResult:
     message: str
     base_position_rms_m: float | None = None  # the controller's own figure (action result)
     feedback: list[tuple[float, float]] = field(default_factory=list)  # (time_from_start s, base error m)
-    start_foot_offset_m: float | None = None  # largest distance of a standing foot from the plan's first knot
+    start_foot_offset_m: float | None = None  # largest distance of a foot from the plan's first knot at its start
+    start_base_offset_m: float | None = None  # distance of the base from the plan's first knot when it starts
     tracking: TrackingReport | None = None
     measured: MeasuredRun | None = None
     wall_time_s: float = 0.0
@@ -87,7 +95,8 @@ class ExecutionResult:
     def to_dict(self) -> dict:
         return {
             "success": self.success, "message": self.message, "base_position_rms_m": self.base_position_rms_m,
-            "start_foot_offset_m": self.start_foot_offset_m, "wall_time_s": self.wall_time_s,
+            "start_foot_offset_m": self.start_foot_offset_m, "start_base_offset_m": self.start_base_offset_m,
+            "wall_time_s": self.wall_time_s,
             "trajectory_duration_s": self.trajectory_duration_s, "feedback_messages": len(self.feedback),
             "tracking": self.tracking.to_dict() if self.tracking is not None else None,
         }
@@ -296,6 +305,23 @@ def _trigger(harness: Harness, service: str, timeout_s: float) -> str:
     return response.message
 
 
+def _set_reset_configuration(harness: Harness, configuration: np.ndarray | list[float], timeout_s: float) -> None:
+    """Set the sim's ``reset_configuration`` parameter (empty: the grid start) through its parameter service."""
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
+
+    value = [float(x) for x in configuration]
+    request = SetParameters.Request(parameters=[
+        Parameter("reset_configuration", Parameter.Type.DOUBLE_ARRAY, value).to_parameter_msg()])
+    try:
+        response = harness.call(SetParameters, SIM_SET_PARAMETERS_SERVICE, request, timeout_s=timeout_s)
+    except HarnessError as exc:
+        raise ExecutionError(f"{SIM_SET_PARAMETERS_SERVICE}: {exc}") from None
+    if not response.results or not response.results[0].successful:
+        reason = response.results[0].reason if response.results else "no result"
+        raise ExecutionError(f"the sim refused reset_configuration ({len(value)} values): {reason}")
+
+
 def _reset_sim(harness: Harness, timeout_s: float) -> str:
     """``/sim/reset``, retried while the sim is up but has not got the latched grid yet."""
     deadline = time.monotonic() + timeout_s
@@ -319,7 +345,7 @@ def _wait_sim_time(harness: Harness, log: _StateLog, time_s: float, timeout_s: f
 def execute_trajectory(harness: Harness, trajectory: WholeBodyTrajectory, grid: RebarGrid, robot: RobotModel,
                        params: ExecutionParameters | None = None,
                        on_feedback: Callable[[float, float], None] | None = None) -> ExecutionResult:
-    """Reset, stand, track ``trajectory`` to its end, stop; the sim and controller nodes must be up.
+    """Reset, hold the first knot (or stand), track ``trajectory`` to its end, stop; the nodes must be up.
 
     Failures of the controller (rejected goal, safe stop, timeout) come back as an unsuccessful result with
     the reason and whatever was measured; a node that does not answer at all raises ExecutionError.
@@ -336,16 +362,21 @@ def execute_trajectory(harness: Harness, trajectory: WholeBodyTrajectory, grid: 
     log = _StateLog(harness)
     client = ActionClient(harness.node, ExecuteTrajectory, EXECUTE_ACTION)
     try:
+        first_q = np.concatenate([trajectory.base_pose[0], trajectory.joint_positions[0]])
+        _set_reset_configuration(harness, first_q if p.start_at_first_knot else [], p.service_timeout_wall_s)
         _reset_sim(harness, p.service_timeout_wall_s)
         log.clear()
+        # The sim steps only on the controller's commands: once it has moved, the controller has a state.
         _wait_sim_time(harness, log, p.reset_settle_s, p.service_timeout_wall_s, "after the reset")
-        _trigger(harness, STAND_SERVICE, p.service_timeout_wall_s)
-        _wait_sim_time(harness, log, p.reset_settle_s + p.stand_settle_s, p.wall_timeout_s(p.stand_settle_s),
-                       "standing up")
-        times, qs = log.configurations(robot.joint_names)
-        if len(qs):
-            result.start_foot_offset_m = float(np.max(np.linalg.norm(
-                robot.foot_positions(qs[-1]) - trajectory.foot_positions[0], axis=1)))
+        measured_trajectory = held_end(robot, trajectory, p.last_knot_hold_s)
+        if p.start_at_first_knot:
+            goal_trajectory = held_start(robot, measured_trajectory, p.first_knot_hold_s)
+        else:
+            goal_trajectory = measured_trajectory
+            _trigger(harness, STAND_SERVICE, p.service_timeout_wall_s)
+            _wait_sim_time(harness, log, p.reset_settle_s + p.stand_settle_s, p.wall_timeout_s(p.stand_settle_s),
+                           "standing up")
+        hold_s = goal_trajectory.duration_s - measured_trajectory.duration_s
 
         try:
             harness.spin_until(client.server_is_ready, p.service_timeout_wall_s, f"the {EXECUTE_ACTION} action")
@@ -361,15 +392,15 @@ def execute_trajectory(harness: Harness, trajectory: WholeBodyTrajectory, grid: 
                 on_feedback(float(f.time_from_start), float(f.base_position_error))
 
         sent_at_s = log.latest_s
-        sent = client.send_goal_async(ExecuteTrajectory.Goal(trajectory=trajectory_to_msg(trajectory, grid.frame_id)),
-                                      feedback_callback=feedback)
+        goal = ExecuteTrajectory.Goal(trajectory=trajectory_to_msg(goal_trajectory, grid.frame_id))
+        sent = client.send_goal_async(goal, feedback_callback=feedback)
         harness.spin_until(sent.done, p.service_timeout_wall_s, "the controller to answer the trajectory goal")
         handle = sent.result()
         if not handle.accepted:
             result.message = "the controller rejected the trajectory (see its log)"
             return result
         done = handle.get_result_async()
-        run_timeout = p.wall_timeout_s(duration)
+        run_timeout = p.wall_timeout_s(goal_trajectory.duration_s)
         try:
             harness.spin_until(done.done, run_timeout, "the trajectory to be tracked to its end")
         except HarnessError:
@@ -383,10 +414,16 @@ def execute_trajectory(harness: Harness, trajectory: WholeBodyTrajectory, grid: 
         _trigger(harness, STOP_SERVICE, p.service_timeout_wall_s)
         # The controller starts the reference at the last state it had: the newest stamp when a feedback
         # arrived, less its time_from_start, bounds that instant from above by at most a control period or two.
-        start_s = min((seen - tff for tff, seen in latest_at), default=sent_at_s)
+        start_s = min((seen - tff for tff, seen in latest_at), default=sent_at_s) + hold_s
         times, qs = log.configurations(robot.joint_names)
+        if len(qs):
+            at_start = qs[int(np.argmin(np.abs(times - start_s)))]
+            result.start_foot_offset_m = float(np.max(np.linalg.norm(
+                robot.foot_positions(at_start) - trajectory.foot_positions[0], axis=1)))
+            result.start_base_offset_m = float(np.linalg.norm(at_start[0:3] - trajectory.base_pose[0, 0:3]))
         try:
-            result.measured = measured_run(trajectory, robot, grid, times, qs, start_s, p.contact_tolerance_m)
+            result.measured = measured_run(measured_trajectory, robot, grid, times, qs, start_s,
+                                           p.contact_tolerance_m)
             result.tracking = report_of(result.measured, grid, robot.config.foot_radius_m)
         except (ExecutionError, ValueError) as exc:
             result.message += f"; no tracking numbers: {exc}"

@@ -201,3 +201,41 @@ def test_watchdog_stops_within_50_ms_of_sim_time_when_the_state_goes_stale(nodes
     assert np.all(np.asarray(stops[-1].kd) > 0.0)
     tracking = [c for c in commands.all if _t(c.header.stamp) <= last_state]
     assert any(np.any(np.asarray(c.effort) != 0.0) for c in tracking)  # it was tracking before
+
+
+@pytest.mark.slow
+def test_reset_puts_the_robot_at_the_reset_configuration_parameter(nodes):
+    """A plan starts where it was planned: ``/sim/reset`` uses parameter reset_configuration when it is set."""
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
+
+    from rebar_planner.core.control.reference import bar_stance_footholds, stance_configuration
+    from rebar_planner.core.grid import load_grid
+
+    h = nodes
+    h.start("grid_map", parameters={"grid_file": str(REPO / "config" / "grids" / "case1.yaml")},
+            ready_service="/grid_map/load_grid")
+    _start(h, "sim", "sim", {"lockstep": True}, "/sim/reset")
+    odom = Latest(h, Odometry, "/odom", SENSOR)
+    joints = Latest(h, JointState, "/joint_states", SENSOR)
+    robot, grid = RobotModel.from_yaml(), load_grid(REPO / "config" / "grids" / "case1.yaml")
+    q = stance_configuration(robot, grid, bar_stance_footholds(robot, grid, 0.62, 0.80), 0.1)
+
+    def set_reset(values) -> bool:
+        parameter = Parameter("reset_configuration", Parameter.Type.DOUBLE_ARRAY, [float(v) for v in values])
+        request = SetParameters.Request(parameters=[parameter.to_parameter_msg()])
+        return h.call(SetParameters, "/sim/set_parameters", request).results[0].successful
+
+    h.spin_until(lambda: h.call(Trigger, "/sim/reset", Trigger.Request()).success, 30.0, "the sim's world")
+    assert set_reset(q)
+    response = h.call(Trigger, "/sim/reset", Trigger.Request())
+    assert response.success and "reset_configuration" in response.message
+    h.spin_until(lambda: joints.msg is not None and odom.msg is not None and _t(odom.msg.header.stamp) == 0.0
+                 and abs(odom.msg.pose.pose.position.x - q[0]) < 1e-9, 10.0, "the state after the reset")
+    np.testing.assert_allclose(_robot_state(robot, joints.msg, odom.msg), q, atol=1e-9)
+    assert set_reset(q[:7])  # a configuration of the wrong size is refused at the reset, with the reason
+    response = h.call(Trigger, "/sim/reset", Trigger.Request())
+    assert not response.success and "(19,)" in response.message and "(7,)" in response.message
+    assert set_reset([])  # empty: back to the stance at the grid's start
+    response = h.call(Trigger, "/sim/reset", Trigger.Request())
+    assert response.success and "grid start" in response.message

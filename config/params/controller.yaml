@@ -15,7 +15,7 @@
     mpc:
       horizon_steps: 10
       step_dt_s: 0.02
-      friction: 0.6
+      friction: 0.3
       min_normal_force_n: 1.0
       max_normal_force_n: 150.0
       weight_orientation: [50.0, 50.0, 20.0]
@@ -26,7 +26,7 @@
       max_iterations: 100
       eps_abs: 1.0e-06
     wbc:
-      friction: 0.6
+      friction: 0.3
       min_normal_force_n: 0.0
       max_normal_force_n: 200.0
       kp_base_position: 400.0
@@ -51,6 +51,8 @@
       joint_kd_swing: 1.0
       base_frame: "base"
       rolling_contact: false
+      joint_friction_compensation: 1.0
+      friction_velocity_scale_rad_s: 0.05
       max_iterations: 200
       eps_abs: 1.0e-06
     estimator:

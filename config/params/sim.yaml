@@ -4,12 +4,18 @@
     robot_file: ""                # empty: config/robot/go1.yaml
     lockstep: true                # advance one control period per JointCommand (its step field)
     real_time_factor: 1.0         # real-time mode only
+    # reset_configuration: [x, y, z, qx, qy, qz, qw, 12 joints]: where ~/reset puts the robot (set at run
+    # time by the execution, from a plan's first knot); unset or empty: the stance at the grid's start.
     timestep_s: 0.001
     control_period_s: 0.002
     friction: 0.6
     torsional_friction_m: 0.005
-    rolling_friction_m: 0.02
+    rolling_friction_m: 0.02      # only with foot_condim 6
+    foot_condim: 4                # sliding + torsional friction: the foot sphere rolls freely, as a rigid ball
     contact_time_constant_s: 0.004
+    contact_dmin: 0.9
+    contact_dmax: 0.95
+    contact_width_m: 0.001
     impratio: 10.0
     noslip_iterations: 2
     floor_gap_m: 0.0

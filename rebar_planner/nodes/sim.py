@@ -6,8 +6,11 @@ Subscribes ``/rebar_grid`` (latched; the world is built when it arrives) and
 Lockstep mode: the world advances one control period only when the command for the
 current step (JointCommand.step) has arrived; the state is re-sent while it waits.
 Real-time mode: a timer advances it at ``real_time_factor`` with the latest command.
-Services: ``~/reset`` (std_srvs/Trigger: the nominal stance at the grid's start with each foot
-snapped to the nearest bar point clear of obstacles; time restarts at 0) and
+Services: ``~/reset`` (std_srvs/Trigger: time restarts at 0 with the robot at rest in the
+configuration of parameter ``reset_configuration`` (pinocchio q: base x y z, quaternion x y z w,
+joints), so that a planned trajectory starts where it was planned; while that parameter is unset
+or empty, the nominal stance at the grid's start with each foot snapped to the nearest bar point
+clear of obstacles) and
 ``~/mute_sensors`` (std_srvs/SetBool: stop publishing state, for watchdog tests). Topic
 ``~/push`` (std_msgs/Float64MultiArray ``[fx, fy, fz, duration_s]``, N and s, world frame).
 """
@@ -19,6 +22,7 @@ import dataclasses
 import numpy as np
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rebar_msgs_py.msg import JointCommand as JointCommandMsg
 from rebar_msgs_py.msg import RebarGrid as RebarGridMsg
 from rosgraph_msgs.msg import Clock
@@ -109,6 +113,7 @@ class SimNode(Node):
         self.declare_parameter("robot_file", "")
         self.declare_parameter("lockstep", True)
         self.declare_parameter("real_time_factor", 1.0)
+        self.declare_parameter("reset_configuration", Parameter.Type.DOUBLE_ARRAY)  # unset: the grid start
         defaults = SimParameters()
         for f in dataclasses.fields(SimParameters):
             self.declare_parameter(f.name, getattr(defaults, f.name))
@@ -187,6 +192,19 @@ class SimNode(Node):
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         if self.sim is None:
             response.success, response.message = False, "no grid received yet on /rebar_grid"
+            return response
+        configuration = self.get_parameter_or(
+            "reset_configuration", Parameter("reset_configuration", Parameter.Type.DOUBLE_ARRAY, [])).value
+        if configuration is not None and len(configuration):
+            try:
+                self.sim.reset(np.asarray(configuration, dtype=float))
+            except ValueError as exc:
+                response.success, response.message = False, f"parameter reset_configuration: {exc}"
+                return response
+            response.success = True
+            response.message = (f"reset to parameter reset_configuration: base at "
+                                f"({configuration[0]:.3f}, {configuration[1]:.3f}, {configuration[2]:.3f}), time 0")
+            self._publish_state()
             return response
         grid, start = self.sim.grid, self.sim.grid.start
         try:

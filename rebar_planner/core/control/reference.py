@@ -434,3 +434,53 @@ def bar_stance_footholds(robot: RobotModel, grid: RebarGrid, x: float, y: float,
             raise ValueError(f"no bar point for leg {leg} near ({nominal[0]:.3f}, {nominal[1]:.3f})")
         footholds.append(best[1])
     return footholds
+
+
+def held_start(robot: RobotModel, trajectory: WholeBodyTrajectory, hold_s: float) -> WholeBodyTrajectory:
+    """``trajectory`` after ``hold_s`` of standing still in its first configuration, all four feet in stance.
+
+    The hold lets the controller settle on the plan's own first knot (after a reset there) before the
+    planned motion starts; the hold's forces hold the CoM statically.
+    """
+    if hold_s <= 0.0:
+        return trajectory
+    dt = float(np.min(np.diff(trajectory.time_s)))
+    k = max(round(hold_s / dt), 1)
+    q = np.concatenate([trajectory.base_pose[0], trajectory.joint_positions[0]])
+    feet = trajectory.foot_positions[0]
+    stance = np.ones(4, dtype=bool)
+    forces = static_contact_forces(robot.mass_kg, robot.com(q), feet, stance)
+    hold = WholeBodyTrajectory(
+        time_s=np.arange(k + 1) * dt, base_pose=np.tile(trajectory.base_pose[0], (k + 1, 1)),
+        joint_positions=np.tile(trajectory.joint_positions[0], (k + 1, 1)), momentum=np.zeros((k + 1, 6)),
+        joint_velocities=np.zeros((k + 1, robot.nj)), contact_forces=np.tile(forces, (k + 1, 1, 1)),
+        foot_positions=np.tile(feet, (k + 1, 1, 1)), contact=np.tile(stance, (k + 1, 1)),
+        joint_names=list(trajectory.joint_names))
+    joined = WholeBodyTrajectory.concatenate([hold, trajectory])
+    joined.segment_starts = [0] + [k + s for s in trajectory.segment_starts]
+    return joined
+
+
+
+def held_end(robot: RobotModel, trajectory: WholeBodyTrajectory, hold_s: float) -> WholeBodyTrajectory:
+    """``trajectory`` followed by ``hold_s`` of standing still in its last configuration and stance.
+
+    A plan's last transition touches down on its last knot: the hold lets that touchdown be tracked and
+    measured before the run ends.
+    """
+    if hold_s <= 0.0:
+        return trajectory
+    dt = float(np.min(np.diff(trajectory.time_s)))
+    k = max(round(hold_s / dt), 1)
+    q = np.concatenate([trajectory.base_pose[-1], trajectory.joint_positions[-1]])
+    feet, stance = trajectory.foot_positions[-1], np.asarray(trajectory.contact[-1], dtype=bool)
+    forces = static_contact_forces(robot.mass_kg, robot.com(q), feet, stance)
+    hold = WholeBodyTrajectory(
+        time_s=np.arange(k + 1) * dt, base_pose=np.tile(trajectory.base_pose[-1], (k + 1, 1)),
+        joint_positions=np.tile(trajectory.joint_positions[-1], (k + 1, 1)), momentum=np.zeros((k + 1, 6)),
+        joint_velocities=np.zeros((k + 1, robot.nj)), contact_forces=np.tile(forces, (k + 1, 1, 1)),
+        foot_positions=np.tile(feet, (k + 1, 1, 1)), contact=np.tile(stance, (k + 1, 1)),
+        joint_names=list(trajectory.joint_names))
+    joined = WholeBodyTrajectory.concatenate([trajectory, hold])
+    joined.segment_starts = list(trajectory.segment_starts)
+    return joined

@@ -7,7 +7,9 @@ friction pyramids, joint torques within the effort limits. Level 2 (weighted lea
 solved inside level 1's feasible set in the same proxsuite QP): the swing foot follows its
 reference arc (the end-effector constraint that matters on bars), the base follows its pose
 reference, the contact forces follow the MPC, a light posture task fills the null space.
-The torques ``tau = M_j qdd + h_j - J_j^T f`` go out with PD targets integrated from ``qdd``.
+The torques ``tau = M_j qdd + h_j - J_j^T f``, plus the URDF's Coulomb joint friction in the direction
+of the commanded joint velocity (unmodelled, it made swing feet land ~3 mm behind their target), go out
+with PD targets integrated from ``qdd``. The stance pull never lifts a foot off its support.
 Dynamics from pinocchio (crba/nle, frame Jacobians, classical frame accelerations).
 """
 
@@ -46,7 +48,10 @@ class WbcParameters:
     """Gains, task weights and limits of the whole-body QP."""
 
     control_period_s: float = 0.002
-    friction: float = 0.6
+    # Half the foot-bar friction of the sim (0.6): a foot sphere rolls across a thin bar as its calf turns,
+    # and the contact normal tilts with it (by ~13 degrees 6 mm off the axis), so the vertical pyramid needs
+    # a margin.
+    friction: float = 0.3
     min_normal_force_n: float = 0.0
     max_normal_force_n: float = 200.0
     kp_base_position: float = 400.0  # 1/s^2
@@ -71,6 +76,10 @@ class WbcParameters:
     joint_kd_swing: float = 1.0
     base_frame: str = "base"
     rolling_contact: bool = False  # True: the foot sphere rolls (contact point still); False: its centre stays
+    # Fraction of the model's Coulomb joint friction (URDF <dynamics friction>, N m) added to the torque in
+    # the direction of the commanded joint velocity, smoothed over friction_velocity_scale_rad_s.
+    joint_friction_compensation: float = 1.0
+    friction_velocity_scale_rad_s: float = 0.05
     max_iterations: int = 200
     eps_abs: float = 1e-6
 
@@ -110,6 +119,7 @@ class WholeBodyController:
         row = np.array([[1.0, 0.0, -mu], [1.0, 0.0, mu], [0.0, 1.0, -mu], [0.0, 1.0, mu], [0.0, 0.0, 1.0]])
         self.friction_rows = np.kron(np.eye(4), row)
         self.leg_of_joint = self._leg_of_joint()
+        self.joint_friction_n_m = self.p.joint_friction_compensation * np.asarray(self.model.friction[6:], dtype=float)
 
     def _leg_of_joint(self) -> np.ndarray:
         """(nj,) index of the leg each actuated joint moves (from the kinematic tree, not from its order)."""
@@ -165,6 +175,7 @@ class WholeBodyController:
             if contact[leg]:
                 a_eq[rows, :nv] = jcontact[leg]
                 creep = np.clip(ref.foot_positions[leg] - x_feet[leg], -p.stance_pull_limit_m, p.stance_pull_limit_m)
+                creep[2] = min(creep[2], 0.0)  # never pull a stance foot up off its support, only back onto it
                 pull = p.kp_stance * creep - p.kd_stance * (jcontact[leg] @ v)
                 b_eq[rows] = pull - dcontact[leg]
             else:
@@ -230,9 +241,12 @@ class WholeBodyController:
         qdd, forces = x[:nv], x[nv:]
         tau = np.clip(mass[6:] @ qdd + nle[6:] - jc[:, 6:].T @ forces, -tau_limit, tau_limit)
         dt = p.control_period_s
+        velocity = dqj + qdd[6:] * dt
+        tau = np.clip(tau + self.joint_friction_n_m * np.tanh(velocity / p.friction_velocity_scale_rad_s),
+                      -tau_limit, tau_limit)
         swing_joint = (self.leg_of_joint >= 0) & ~contact[np.maximum(self.leg_of_joint, 0)]
         command = JointCommand(
-            position=qj + dqj * dt + 0.5 * qdd[6:] * dt * dt, velocity=dqj + qdd[6:] * dt, effort=tau,
+            position=qj + dqj * dt + 0.5 * qdd[6:] * dt * dt, velocity=velocity, effort=tau,
             kp=np.where(swing_joint, p.joint_kp_swing, p.joint_kp_stance),
             kd=np.where(swing_joint, p.joint_kd_swing, p.joint_kd_stance))
         return WbcSolution(command=command, joint_accelerations=qdd, contact_forces=forces.reshape(4, 3),

@@ -34,8 +34,14 @@ class SimParameters:
     control_period_s: float = 0.002  # one WBC tick (500 Hz): lockstep advances by this much
     friction: float = 0.6  # foot-bar Coulomb friction coefficient mu
     torsional_friction_m: float = 0.005  # MuJoCo torsional friction length (rubber foot patch)
-    rolling_friction_m: float = 0.02  # rolling resistance length: a rubber foot does not roll off a bar
+    rolling_friction_m: float = 0.02  # rolling resistance length (m), used only with foot_condim 6
+    foot_condim: int = 4  # MuJoCo contact dimensionality of the foot spheres: 3 sliding, 4 + torsional, 6 + rolling
     contact_time_constant_s: float = 0.004  # MuJoCo solref time constant: stiffer than the 0.02 s default
+    # MuJoCo solimp of the foot contacts: impedance from contact_dmin to contact_dmax over contact_width_m of
+    # penetration. Near 1 the contact is hard: a loaded foot sinks less into a thin bar.
+    contact_dmin: float = 0.9
+    contact_dmax: float = 0.95
+    contact_width_m: float = 0.001
     impratio: float = 10.0  # elliptic-cone friction-to-normal impedance ratio: little creep in stance
     noslip_iterations: int = 2
     floor_gap_m: float = 0.0  # floor top at the bottom of the lower bar layer minus this gap
@@ -58,6 +64,11 @@ class SimParameters:
         if self.contact_time_constant_s < 2.0 * self.timestep_s:
             raise ValueError(f"contact_time_constant_s {self.contact_time_constant_s} must be at least twice "
                              f"timestep_s {self.timestep_s}")
+        if not (0.0 < self.contact_dmin <= self.contact_dmax < 1.0) or self.contact_width_m <= 0.0:
+            raise ValueError(f"contact impedance needs 0 < dmin <= dmax < 1 and width > 0, got {self.contact_dmin}, "
+                             f"{self.contact_dmax}, {self.contact_width_m}")
+        if self.foot_condim not in (1, 3, 4, 6):
+            raise ValueError(f"foot_condim must be 1, 3, 4 or 6 (MuJoCo condim), got {self.foot_condim}")
         if self.friction <= 0.0:
             raise ValueError(f"friction must be positive, got {self.friction}")
 

@@ -88,8 +88,9 @@ def build_world(robot: RobotModel, grid: RebarGrid, params: SimParameters) -> tu
             geom.contype, geom.conaffinity = ROBOT_COLLISION, 0
             geom.size = [robot.config.foot_radius_m, 0.0, 0.0]
             geom.friction = [params.friction, params.torsional_friction_m, params.rolling_friction_m]
-            geom.condim = 6
+            geom.condim = params.foot_condim
             geom.solref = [params.contact_time_constant_s, 1.0]
+            geom.solimp = [params.contact_dmin, params.contact_dmax, params.contact_width_m, 0.5, 2.0]
         elif geom.parent.name == "trunk":
             geom.contype, geom.conaffinity = ROBOT_COLLISION, 0
         elif geom.parent.name != "world":
