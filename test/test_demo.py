@@ -174,6 +174,21 @@ def test_measured_run_puts_the_samples_on_the_reference_time_axis(robot, grid):
 
 # ----------------------------------------------------------------------------- the command
 
+def test_an_execution_that_misses_the_tracking_checks_is_a_shortfall():
+    from rebar_planner.commands.demo import tracking_shortfalls
+    from rebar_planner.core.tracking import Landing, TrackingReport
+
+    def report(rms_m: float, lateral_m: tuple[float, ...]) -> TrackingReport:
+        landings = tuple(Landing(leg="RL", bar_id=6, planned_time_s=0.5 * i, touchdown_time_s=0.5 * i,
+                                 lateral_error_m=e, position_error_m=e) for i, e in enumerate(lateral_m))
+        return TrackingReport(5.0, rms_m, 2 * rms_m, 0.01, (0.0,) * 4, (0.0,) * 4, landings)
+
+    assert tracking_shortfalls(report(0.004, (0.001, 0.002))) == []
+    missed = tracking_shortfalls(report(0.436, (0.001, 0.466, 0.03)))
+    assert len(missed) == 2 and "436.0 mm exceeds 20 mm" in missed[0] and "2 of 3 landings" in missed[1]
+    assert tracking_shortfalls(None) == ["nothing was measured"]
+
+
 def test_demo_rejects_bad_arguments_with_one_line(capsys, tmp_path):
     from rebar_planner.cli import main
 
@@ -301,16 +316,17 @@ def test_execution_tracks_a_hand_built_crawl_in_the_simulator_and_records_it(tmp
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="known failure, not hidden: accumulation on case1 has not yet reached the "
-                                       "goal (ipopt fails about one transition in ten), so there is no plan to "
-                                       "execute; strict, so the day it passes this mark must go")
+@pytest.mark.xfail(strict=True, reason="known failure, not hidden: accumulation reaches the goal and the plan "
+                                       "passes the independent check, but executing that plan in the simulator "
+                                       "falls after about 3 s (issue #6); strict, so the day it passes this mark "
+                                       "must go")
 def test_demo_end_to_end_accumulates_plans_executes_and_reports(tmp_path):
     out = tmp_path / "demo"
-    done = _demo(out, "--trials", "3")
+    done = _demo(out, "--trials", "10")
     summary = json.loads((out / "summary.json").read_text())
     assert done.returncode == 0, f"{done.stderr.strip().splitlines()[-1]}\n{json.dumps(summary['stages'])}"
     assert all(s["status"] == "ok" for s in summary["stages"])
-    assert summary["accumulation"]["trials"] == 3
+    assert summary["accumulation"]["trials"] == 10
     assert summary["plan"]["success"] and summary["plan"]["transitions"] > 0
     assert summary["execution"]["success"] and summary["execution"]["tracking"]["landings"]
     for name in ("trials", "tracking", "plan_top_view", "base_top_view_from_the_bag"):

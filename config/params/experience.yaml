@@ -8,7 +8,7 @@
     penalty_w2: 0.01
     penalty_w3: 0.1
     # RBF standard deviation, in coparameter units of z = (chi_i, chi_i+1) (eq. 11)
-    rbf_sigma: 0.05
+    rbf_sigma: 0.02              # 0.05: a success spread to untried nearby footholds, and leads wandered onto them
     # mean penalty an RBF weight is measured against before any attempt (eq. 12)
     initial_mean_penalty: 0.5
     # prior of D: "uniform" (uniform_prior everywhere) or "obstacle" (proximity to obstacles)

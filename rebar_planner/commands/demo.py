@@ -26,6 +26,9 @@ DEFAULT_TRIALS = 10
 DEFAULT_TIME_BUDGET_S = 540.0  # the whole demo must finish within 10 minutes on a 2-core machine
 PLAN_RESERVE_S = 60.0  # wall time kept back from accumulation for planning
 EXECUTION_RESERVE_S = 150.0  # and for the execution in the simulator
+# Issue #6's tracking checks: an execution that misses them is a failed stage, not a success.
+MAX_BASE_RMS_M = 0.02
+MAX_LANDING_LATERAL_ERROR_M = 0.005
 
 
 def register(subparsers) -> None:
@@ -240,6 +243,9 @@ def run(args: argparse.Namespace) -> int:
         summary["execution"] = result.to_dict()
         if not result.success:
             raise ex.ExecutionError(f"the controller did not track the plan to its end: {result.message}")
+        missed = tracking_shortfalls(result.tracking)
+        if missed:
+            raise ex.ExecutionError(f"tracked to its end, but {' and '.join(missed)}")
         return result.message
 
     def start_recorder() -> str:
@@ -279,6 +285,22 @@ def run(args: argparse.Namespace) -> int:
     if summary.get("failure"):
         raise CommandError(f"{summary['failure']} (report in {path})")
     return 0
+
+
+def tracking_shortfalls(tracking) -> list[str]:
+    """Which of issue #6's tracking checks a run missed (base RMS, landing distance from the bar axis)."""
+    if tracking is None:
+        return ["nothing was measured"]
+    missed = []
+    if tracking.base_position_rms_m > MAX_BASE_RMS_M:
+        missed.append(f"the base position RMS error {1e3 * tracking.base_position_rms_m:.1f} mm exceeds "
+                      f"{1e3 * MAX_BASE_RMS_M:.0f} mm")
+    worst = tracking.max_landing_lateral_error_m
+    if worst > MAX_LANDING_LATERAL_ERROR_M:
+        bad = sum(landing.lateral_error_m > MAX_LANDING_LATERAL_ERROR_M for landing in tracking.landings)
+        missed.append(f"{bad} of {len(tracking.landings)} landings are more than "
+                      f"{1e3 * MAX_LANDING_LATERAL_ERROR_M:.0f} mm off their bar axis (worst {1e3 * worst:.1f} mm)")
+    return missed
 
 
 def finish(out: Path, grid, summary: dict, records: list[dict], state: dict) -> Path:

@@ -34,7 +34,8 @@ class ExperienceParameters:
     penalty_w1: float = 1.0  # penalty of an infinite cost (eq. 10)
     penalty_w2: float = 0.01  # 1/J: cost scale of the tanh
     penalty_w3: float = 0.1  # penalty offset inside the tanh
-    rbf_sigma: float = 0.05  # standard deviation of each RBF, in coparameter units (eq. 11)
+    rbf_sigma: float = 0.02  # standard deviation of each RBF, in coparameter units (eq. 11); 0.05 generalised
+    # a success to untried neighbouring footholds, which the next search then picked and failed on
     initial_mean_penalty: float = 0.5  # mean penalty assumed before any attempt at all
     prior: str = "uniform"  # "uniform" or "obstacle"
     uniform_prior: float = 0.01  # paper section VI-A
