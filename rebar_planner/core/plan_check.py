@@ -38,7 +38,8 @@ import numpy as np
 from rebar_planner.core.grid import Bar, RebarGrid
 from rebar_planner.core.modes import LEGS, Foothold, Mode, ModeFamily
 from rebar_planner.core.robot import RobotModel
-from rebar_planner.core.to.check import _dynamics_defect
+from rebar_planner.core.to.check import dynamics_defect
+from rebar_planner.core.to.clearance import bar_body
 from rebar_planner.core.trajectory import WholeBodyTrajectory
 
 PLAN_FILE = "plan.json"
@@ -216,15 +217,10 @@ class BarBodies:
 
     def __init__(self, grid: RebarGrid) -> None:
         self.grid = grid
-        self._bodies: dict[int, tuple[coal.Cylinder, coal.Transform3s]] = {}
+        self._bodies: dict[int, tuple[coal.CollisionGeometry, coal.Transform3s]] = {}
         for bar in grid.bars:
-            z = bar.direction
-            x = np.cross(z, [0.0, 0.0, 1.0]) if abs(z[2]) < 0.9 else np.cross(z, [1.0, 0.0, 0.0])
-            x /= np.linalg.norm(x)
-            placement = coal.Transform3s()
-            placement.setRotation(np.column_stack([x, np.cross(z, x), z]))
-            placement.setTranslation(0.5 * (bar.start + bar.end))
-            self._bodies[bar.id] = (coal.Cylinder(0.5 * bar.diameter_m, bar.length_m), placement)
+            body = bar_body(grid, bar.id)  # the coal cylinder of the bar, nothing of the TO's NLP
+            self._bodies[bar.id] = (body.shape, body.placement)
 
     def min_distance(self, center: np.ndarray, radius_m: float, excluded: set[int]) -> float:
         """Smallest signed distance of the sphere to any bar not in ``excluded`` (+inf if none near)."""
@@ -405,7 +401,7 @@ def _check_transition(index: int, source: Mode, destination: Mode, trajectory: W
             tangential = float(np.hypot(f[leg, 0], f[leg, 1]))
             check.friction_violation_n = max(check.friction_violation_n, tangential - mu * f[leg, 2], -f[leg, 2])
         check.swing_force_n = max(check.swing_force_n, float(np.abs(f[swing]).max()))
-        check.dynamics_residual = max(check.dynamics_residual, _dynamics_defect(
+        check.dynamics_residual = max(check.dynamics_residual, dynamics_defect(
             robot, qs[k], qs[k + 1], trajectory.momentum[k], trajectory.momentum[k + 1], f,
             trajectory.joint_velocities[k], contacts[k], float(dt[k]), gravity_mps2))
     if check.dynamics_residual > tol.dynamics:

@@ -63,6 +63,12 @@ class WbcParameters:
     kp_stance: float = 100.0  # 1/s^2: a stance foot that creeps is pulled back to its foothold
     kd_stance: float = 20.0
     stance_pull_limit_m: float = 0.01  # the pull acts on at most this much error: a misplaced foot is not dragged
+    # Level-2 task on a stance foot's sphere centre (horizontal): with rolling_contact the contact point stays
+    # put and the centre rolls with the calf; this task rolls it back over the planned foothold (on a thin bar
+    # a centre ~10 mm off the axis tilts the contact normal past the friction cone and the foot slides off).
+    weight_stance_centre: float = 0.0
+    kp_stance_centre: float = 400.0  # 1/s^2
+    kd_stance_centre: float = 40.0  # 1/s
     kp_posture: float = 100.0
     kd_posture: float = 20.0
     weight_swing: float = 100.0
@@ -212,6 +218,13 @@ class WholeBodyController:
             rows = np.zeros((3, self.nx))
             rows[:, :nv] = jac[leg]
             task(rows, acc - drift[leg], p.weight_swing)
+        for leg in range(4):
+            if not contact[leg] or p.weight_stance_centre <= 0.0:
+                continue
+            acc = p.kp_stance_centre * (ref.foot_positions[leg] - x_feet[leg]) - p.kd_stance_centre * (jac[leg] @ v)
+            rows = np.zeros((2, self.nx))
+            rows[:, :nv] = jac[leg][:2]
+            task(rows, acc[:2] - drift[leg][:2], p.weight_stance_centre)
         base = self.data.oMf[self.base_frame_id]
         twist = jb @ v
         acc_lin = (ref.base_linear_acceleration + p.kp_base_position * (ref.base_position - base.translation)

@@ -92,7 +92,7 @@ def check_transition(robot: RobotModel, grid: RebarGrid, source: Mode, destinati
                                               tangential - friction_coefficient * f[leg, 2], -f[leg, 2])
         report.swing_force_n = max(report.swing_force_n, float(np.abs(f[swing]).max()))
         report.dynamics_residual = max(report.dynamics_residual,
-                                       _dynamics_defect(robot, q, qs[k + 1], trajectory.momentum[k],
+                                       dynamics_defect(robot, q, qs[k + 1], trajectory.momentum[k],
                                                         trajectory.momentum[k + 1], f,
                                                         trajectory.joint_velocities[k], feet - contact_offset,
                                                         float(dt[k]), gravity_mps2))
@@ -111,7 +111,7 @@ def check_transition(robot: RobotModel, grid: RebarGrid, source: Mode, destinati
     return report
 
 
-def _dynamics_defect(robot: RobotModel, q: np.ndarray, q_next: np.ndarray, h: np.ndarray, h_next: np.ndarray,
+def dynamics_defect(robot: RobotModel, q: np.ndarray, q_next: np.ndarray, h: np.ndarray, h_next: np.ndarray,
                      forces: np.ndarray, joint_velocities: np.ndarray, contacts: np.ndarray, dt_s: float,
                      gravity_mps2: float) -> float:
     """Largest one-step defect of eq. 10 between knots k and k+1 (explicit Euler)."""
