@@ -168,6 +168,22 @@ def test_warm_start_from_the_same_edge(grid, solver, chained):
 
 
 @pytest.mark.slow
+def test_fatrop_solves_on_the_interpreted_functions_and_is_refused_on_the_compiled_ones(robot, grid, monkeypatch):
+    """fatrop differentiates the NLP twice itself: it runs on casadi's interpreted functions (slow),
+    matching ipopt's optimum, and the compiled ones refuse it with the reason."""
+    modes = straight_lead(robot, grid, 1).modes
+    compiled = TransitionSolver(robot, TOParameters(warm_start_cache=0))
+    with pytest.raises(ValueError, match="REBAR_TO_NO_COMPILE"):
+        compiled.solve(grid, modes[0], modes[1], None, solver="fatrop")
+    monkeypatch.setenv("REBAR_TO_NO_COMPILE", "1")
+    interpreted = TransitionSolver(robot, TOParameters(warm_start_cache=0))
+    by_fatrop = interpreted.solve(grid, modes[0], modes[1], None, seed=0, solver="fatrop")
+    by_ipopt = interpreted.solve(grid, modes[0], modes[1], None, seed=0, solver="ipopt")
+    assert by_fatrop.success and by_ipopt.success, (by_fatrop.message, by_ipopt.message)
+    assert by_fatrop.cost == pytest.approx(by_ipopt.cost, rel=1e-3)
+
+
+@pytest.mark.slow
 def test_a_repeated_edge_starts_from_its_last_solution(robot, grid):
     """The same transition again (another seed) warm-starts from the cached solution: fewer iterations."""
     modes = straight_lead(robot, grid, 1).modes

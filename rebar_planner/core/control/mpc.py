@@ -26,7 +26,7 @@ class MpcParameters:
 
     horizon_steps: int = 10
     step_dt_s: float = 0.02
-    friction: float = 0.3  # as the WBC's: a margin below the foot-bar friction for feet rolling on bars
+    friction: float = 0.45  # as the WBC's: below the foot-bar friction (0.6), not below the TO's pyramid (0.354)
     min_normal_force_n: float = 1.0
     max_normal_force_n: float = 150.0
     weight_orientation: tuple[float, float, float] = (50.0, 50.0, 20.0)

@@ -48,10 +48,11 @@ class WbcParameters:
     """Gains, task weights and limits of the whole-body QP."""
 
     control_period_s: float = 0.002
-    # Half the foot-bar friction of the sim (0.6): a foot sphere rolls across a thin bar as its calf turns,
-    # and the contact normal tilts with it (by ~13 degrees 6 mm off the axis), so the vertical pyramid needs
-    # a margin.
-    friction: float = 0.3
+    # Below the foot-bar friction of the sim (0.6): a foot sphere rolls across a thin bar as its calf turns, and
+    # the contact normal tilts with it (by ~13 degrees 6 mm off the axis), so the vertical pyramid needs a
+    # margin. Not below the TO's pyramid (|f_x|, |f_y| <= 0.354 f_z, mu 0.5 inscribed): at 0.3 a TO plan's
+    # forces are out of reach, and the real case1 plan fell at 3 s.
+    friction: float = 0.45
     min_normal_force_n: float = 0.0
     max_normal_force_n: float = 200.0
     kp_base_position: float = 400.0  # 1/s^2
@@ -60,15 +61,12 @@ class WbcParameters:
     kd_base_orientation: float = 40.0
     kp_swing: float = 900.0
     kd_swing: float = 60.0
-    kp_stance: float = 100.0  # 1/s^2: a stance foot that creeps is pulled back to its foothold
-    kd_stance: float = 20.0
+    # 1/s^2 and 1/s: a stance foot that creeps is pulled back to its foothold. Off by default: a rigid sphere
+    # on a bar rolls rather than slides, so the pull only pushes tangential force into the contact (on the
+    # real case1 plan it tipped stance feet off their bars; kp 0 and kd 0 executed it without a fall).
+    kp_stance: float = 0.0
+    kd_stance: float = 0.0
     stance_pull_limit_m: float = 0.01  # the pull acts on at most this much error: a misplaced foot is not dragged
-    # Level-2 task on a stance foot's sphere centre (horizontal): with rolling_contact the contact point stays
-    # put and the centre rolls with the calf; this task rolls it back over the planned foothold (on a thin bar
-    # a centre ~10 mm off the axis tilts the contact normal past the friction cone and the foot slides off).
-    weight_stance_centre: float = 0.0
-    kp_stance_centre: float = 400.0  # 1/s^2
-    kd_stance_centre: float = 40.0  # 1/s
     kp_posture: float = 100.0
     kd_posture: float = 20.0
     weight_swing: float = 100.0
@@ -218,13 +216,6 @@ class WholeBodyController:
             rows = np.zeros((3, self.nx))
             rows[:, :nv] = jac[leg]
             task(rows, acc - drift[leg], p.weight_swing)
-        for leg in range(4):
-            if not contact[leg] or p.weight_stance_centre <= 0.0:
-                continue
-            acc = p.kp_stance_centre * (ref.foot_positions[leg] - x_feet[leg]) - p.kd_stance_centre * (jac[leg] @ v)
-            rows = np.zeros((2, self.nx))
-            rows[:, :nv] = jac[leg][:2]
-            task(rows, acc[:2] - drift[leg][:2], p.weight_stance_centre)
         base = self.data.oMf[self.base_frame_id]
         twist = jb @ v
         acc_lin = (ref.base_linear_acceleration + p.kp_base_position * (ref.base_position - base.translation)

@@ -75,7 +75,9 @@ class NlpSolvers:
                 raise ValueError("solver 'fatrop' differentiates the NLP twice itself (its casadi plugin takes no "
                                  "hess_lag), which the compiled stage functions do not support; use ipopt or sqp, "
                                  "or run with REBAR_TO_NO_COMPILE=1 (interpreted, slow)")
+            lbg, ubg = self.problem.constraint_bounds()
             return "fatrop", {**common, "structure_detection": "auto", "expand": False,
+                              "equality": [bool(v) for v in lbg == ubg],
                               "fatrop": {"max_iter": max_iterations, "print_level": 0, "tol": tol}}
         raise ValueError(f"unknown solver {method!r}; expected sqp, ipopt or fatrop")
 

@@ -165,13 +165,13 @@ class TransitionProblem:
                 + weights["Qf"].T @ (X[N] - XDES[:, N]) ** 2)
         w, g = [], []
         self.g_kinds: list[tuple[str, int]] = []  # (kind, size) in constraint order
-        for k in range(N):
+        for k in range(N):  # stage by stage, each opening with its gap-closing constraint (fatrop's layout)
             w += [X[k], U[k]]
+            g += [X[k + 1] - x_next[:, k], friction[:, k]]
+            self.g_kinds += [("dynamics", nx), ("friction", 12)]
             if k > 0:
                 g += [stance[:, k - 1], clearance[:, k - 1]]
                 self.g_kinds += [("stance", 9), ("clearance", M)]
-            g += [friction[:, k], X[k + 1] - x_next[:, k]]
-            self.g_kinds += [("friction", 12), ("dynamics", nx)]
         w.append(X[N])
         g += [stance[:, N - 1], clearance[:, N - 1], landing]
         self.g_kinds += [("stance", 9), ("clearance", M), ("landing", 3)]
