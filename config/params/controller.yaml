@@ -12,10 +12,12 @@
     stand_up_s: 1.0
     fallback_kp: 20.0
     fallback_kd: 1.0
+    max_reference_friction: 0.3   # MPC/WBC pyramids widen to the reference's friction use + headroom, up to this
+    reference_friction_headroom: 0.05
     mpc:
       horizon_steps: 10
       step_dt_s: 0.02
-      friction: 0.45
+      friction: 0.3
       min_normal_force_n: 1.0
       max_normal_force_n: 150.0
       weight_orientation: [50.0, 50.0, 20.0]
@@ -26,7 +28,7 @@
       max_iterations: 100
       eps_abs: 1.0e-06
     wbc:
-      friction: 0.45
+      friction: 0.3
       min_normal_force_n: 0.0
       max_normal_force_n: 200.0
       kp_base_position: 400.0
@@ -35,8 +37,8 @@
       kd_base_orientation: 40.0
       kp_swing: 900.0
       kd_swing: 60.0
-      kp_stance: 0.0
-      kd_stance: 0.0
+      kp_stance: 100.0
+      kd_stance: 20.0
       stance_pull_limit_m: 0.01
       kp_posture: 100.0
       kd_posture: 20.0

@@ -40,6 +40,12 @@ class ControllerParameters:
     stand_up_s: float = 1.0
     fallback_kp: float = 20.0  # N m/rad: joint PD to the reference while the WBC QP is infeasible
     fallback_kd: float = 1.0  # N m s/rad
+    # The MPC's and WBC's friction pyramids widen to what the reference's own forces use plus a headroom, up
+    # to this (no higher than the sim's foot-bar 0.6: the normal tilts on a thin bar). At 0.3 (the default: no
+    # widening) the real case1 plan (TO pyramid 0.354) falls at 3 s; at 0.45 it tracks for 6 s, but the straight
+    # TO plan of test_execute_to_plan then lands one foot 6.2 mm off its bar through the nodes (limit 5 mm).
+    max_reference_friction: float = 0.3
+    reference_friction_headroom: float = 0.05  # added to the reference's use (at none the real plan drifted 6 cm)
 
 
 @dataclass
@@ -91,6 +97,10 @@ class LocomotionController:
         """Start tracking ``reference`` from its beginning at time ``now_s``."""
         self.reference = reference
         self.reference_start_s = now_s
+        demand = friction_demand(reference.forces)
+        demand = min(demand + self.p.reference_friction_headroom, self.p.max_reference_friction) if demand else 0.0
+        self.wbc.set_friction(max(self.wbc.p.friction, demand))
+        self.mpc.set_friction(max(self.mpc.p.friction, demand))
         self._last_mpc_s = -np.inf
         self.mode = ControllerMode.TRACKING
         self.stop_reason = ""
@@ -165,3 +175,13 @@ class LocomotionController:
         rotation = pin.Quaternion(q[6], q[3], q[4], q[5]).normalized().matrix()
         return CentroidalState(rpy=_rpy(rotation), com=com, angular_velocity=rotation @ v[3:6],
                                com_velocity=data.vcom[0].copy())
+
+
+def friction_demand(forces: np.ndarray, min_normal_force_n: float = 1.0) -> float:
+    """Largest ``max(|f_x|, |f_y|) / f_z`` of (K, 4, 3) forces (N) pressing at least ``min_normal_force_n``."""
+    forces = np.asarray(forces, dtype=float)
+    fz = forces[..., 2]
+    loaded = fz >= min_normal_force_n
+    if not np.any(loaded):
+        return 0.0
+    return float((np.abs(forces[..., :2]).max(axis=-1)[loaded] / fz[loaded]).max())

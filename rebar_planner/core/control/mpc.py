@@ -26,7 +26,7 @@ class MpcParameters:
 
     horizon_steps: int = 10
     step_dt_s: float = 0.02
-    friction: float = 0.45  # as the WBC's: below the foot-bar friction (0.6), not below the TO's pyramid (0.354)
+    friction: float = 0.3  # as the WBC's: a margin below the foot-bar friction (0.6); widened per reference
     min_normal_force_n: float = 1.0
     max_normal_force_n: float = 150.0
     weight_orientation: tuple[float, float, float] = (50.0, 50.0, 20.0)
@@ -93,10 +93,16 @@ class CentroidalMpc:
         q_diag = np.concatenate([self.p.weight_orientation, self.p.weight_position, self.p.weight_angular_velocity,
                                  self.p.weight_velocity, [0.0]])
         self.q_weights = np.tile(q_diag, n)
-        mu = self.p.friction
-        row = np.array([[1.0, 0.0, -mu], [1.0, 0.0, mu], [0.0, 1.0, -mu], [0.0, 1.0, mu], [0.0, 0.0, 1.0]])
-        self._pyramid = row
+        self.set_friction(self.p.friction)
+
+    def set_friction(self, mu: float) -> None:
+        """Use friction pyramids ``|f_x|, |f_y| <= mu f_z`` from the next solve on (a new, cold QP)."""
+        if not mu > 0.0:
+            raise ValueError(f"MPC friction must be positive, got {mu}")
+        self.friction = float(mu)
+        self._pyramid = np.array([[1.0, 0.0, -mu], [1.0, 0.0, mu], [0.0, 1.0, -mu], [0.0, 1.0, mu], [0.0, 0.0, 1.0]])
         self._pyramids: dict[int, np.ndarray] = {}
+        self._qp = None
 
     def _qp_for(self, structure: tuple[bool, ...]) -> proxsuite.proxqp.dense.QP:
         """The QP for this contact pattern over the horizon; a new pattern gets a new (cold) QP."""

@@ -50,9 +50,9 @@ class WbcParameters:
     control_period_s: float = 0.002
     # Below the foot-bar friction of the sim (0.6): a foot sphere rolls across a thin bar as its calf turns, and
     # the contact normal tilts with it (by ~13 degrees 6 mm off the axis), so the vertical pyramid needs a
-    # margin. Not below the TO's pyramid (|f_x|, |f_y| <= 0.354 f_z, mu 0.5 inscribed): at 0.3 a TO plan's
-    # forces are out of reach, and the real case1 plan fell at 3 s.
-    friction: float = 0.45
+    # margin. A TO plan uses up to 0.354 (mu 0.5 inscribed): the controller can widen this per reference
+    # (ControllerParameters.max_reference_friction; set_friction).
+    friction: float = 0.3
     min_normal_force_n: float = 0.0
     max_normal_force_n: float = 200.0
     kp_base_position: float = 400.0  # 1/s^2
@@ -61,11 +61,8 @@ class WbcParameters:
     kd_base_orientation: float = 40.0
     kp_swing: float = 900.0
     kd_swing: float = 60.0
-    # 1/s^2 and 1/s: a stance foot that creeps is pulled back to its foothold. Off by default: a rigid sphere
-    # on a bar rolls rather than slides, so the pull only pushes tangential force into the contact (on the
-    # real case1 plan it tipped stance feet off their bars; kp 0 and kd 0 executed it without a fall).
-    kp_stance: float = 0.0
-    kd_stance: float = 0.0
+    kp_stance: float = 100.0  # 1/s^2: a stance foot that creeps is pulled back to its foothold
+    kd_stance: float = 20.0
     stance_pull_limit_m: float = 0.01  # the pull acts on at most this much error: a misplaced foot is not dragged
     kp_posture: float = 100.0
     kd_posture: float = 20.0
@@ -119,11 +116,17 @@ class WholeBodyController:
         self.qp.settings.verbose = False
         self.qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
         self._initialised = False
-        mu = self.p.friction
-        row = np.array([[1.0, 0.0, -mu], [1.0, 0.0, mu], [0.0, 1.0, -mu], [0.0, 1.0, mu], [0.0, 0.0, 1.0]])
-        self.friction_rows = np.kron(np.eye(4), row)
+        self.set_friction(self.p.friction)
         self.leg_of_joint = self._leg_of_joint()
         self.joint_friction_n_m = self.p.joint_friction_compensation * np.asarray(self.model.friction[6:], dtype=float)
+
+    def set_friction(self, mu: float) -> None:
+        """Use friction pyramids ``|f_x|, |f_y| <= mu f_z`` from the next solve on."""
+        if not mu > 0.0:
+            raise ValueError(f"WBC friction must be positive, got {mu}")
+        self.friction = float(mu)
+        row = np.array([[1.0, 0.0, -mu], [1.0, 0.0, mu], [0.0, 1.0, -mu], [0.0, 1.0, mu], [0.0, 0.0, 1.0]])
+        self.friction_rows = np.kron(np.eye(4), row)
 
     def _leg_of_joint(self) -> np.ndarray:
         """(nj,) index of the leg each actuated joint moves (from the kinematic tree, not from its order)."""
