@@ -3,8 +3,10 @@
 The lead is the graph search's first lead on case1 (no experience yet; ``--lead straight``:
 a hand-built straight lead). Warm-up (problem build, solver construction, one solve per
 row), then repeated passes over the lead's transitions, each chained from the previous
-one's final state (a pass stops at its first failure). Rows are ``solver:hessian``; the
-baseline is ipopt with the Gauss-Newton Hessian, measured in the same run. Prints a table
+one's final state (a pass stops at its first failure). Rows are ``solver:hessian``, solved
+cold (no cached solution of the edge), or ``solver:hessian:warm``, where later passes start
+from the previous pass's solution of each edge (the solver's warm-start cache). The
+baseline is ipopt with the Gauss-Newton Hessian, cold, measured in the same run. Prints a table
 (median, p99, iterations, ratio against the baseline) and, as the last line, one JSON object.
 
     .venv/bin/python bench/to.py [--quick] [--rows ipopt:exact,ipopt:gauss-newton,sqp:exact,fatrop:exact]
@@ -72,8 +74,8 @@ def percentile(values: list[float], q: float) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="one pass over a two-transition lead per row")
-    parser.add_argument("--rows", default="ipopt:exact,ipopt:gauss-newton,sqp:exact,fatrop:exact",
-                        help="solver:hessian rows")
+    parser.add_argument("--rows", default="ipopt:exact,ipopt:exact:warm,ipopt:gauss-newton,sqp:exact,fatrop:exact",
+                        help="solver:hessian[:warm] rows")
     parser.add_argument("--steps", type=int, default=8, help="transitions in the lead")
     parser.add_argument("--repeats", type=int, default=3, help="passes over the lead per row")
     parser.add_argument("--lead", choices=["searched", "straight"], default="searched")
@@ -85,7 +87,7 @@ def main() -> None:
 
     robot, grid = RobotModel.from_yaml(), load_grid(GRID)
     started = time.perf_counter()
-    solvers = {"exact": TransitionSolver(robot, TOParameters(hessian="exact"))}
+    problem = TransitionSolver(robot, TOParameters()).problem
     build_s = time.perf_counter() - started
     if args.lead == "searched":
         modes, start = searched_lead(robot, grid, steps)
@@ -94,12 +96,9 @@ def main() -> None:
 
     results: dict[str, dict] = {}
     for row in rows:
-        method, _, hessian = row.partition(":")
-        hessian = hessian or "exact"
-        if hessian not in solvers:
-            solvers[hessian] = TransitionSolver(robot, TOParameters(hessian=hessian),
-                                                problem=solvers["exact"].problem)
-        solver = solvers[hessian]
+        method, hessian, warm = [*row.split(":"), "", ""][:3]
+        params = TOParameters(hessian=hessian or "exact", warm_start_cache=256 if warm == "warm" else 0)
+        solver = TransitionSolver(robot, params, problem=problem)
         try:
             run_lead(solver, grid, modes[:2], method, seed=1000, start=start)  # warm-up: builds this solver
         except Exception as exc:  # a solver that cannot even be built is reported, not fatal

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import casadi as cs
 import numpy as np
 
+from rebar_planner.core.to.parameters import TOParameters
 from rebar_planner.core.to.transcription import TransitionProblem
 
 
@@ -34,12 +35,13 @@ class NlpOutcome:
 class NlpSolvers:
     """Builds and caches casadi solvers for one problem."""
 
-    def __init__(self, problem: TransitionProblem) -> None:
+    def __init__(self, problem: TransitionProblem, params: TOParameters | None = None) -> None:
         self.problem = problem
+        self.params = params if params is not None else problem.params  # solver settings (Hessian, tolerances)
         self._solvers: dict[tuple[str, int], cs.Function] = {}
 
     def options(self, method: str, max_iterations: int) -> tuple[str, dict]:
-        params = self.problem.params
+        params = self.params
         tol, dual_tol = params.tolerance, params.dual_tolerance
         common = {"print_time": bool(os.environ.get("REBAR_TO_PRINT_LEVEL")), "calc_lam_p": False}
         exact = params.hessian == "exact"

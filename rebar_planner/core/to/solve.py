@@ -101,7 +101,7 @@ class TransitionSolver:
         self.params = params = params if params is not None else TOParameters()
         self.projection = projection if projection is not None else ProjectionParameters()
         self.problem = problem if problem is not None else TransitionProblem(robot, params)
-        self.solvers = NlpSolvers(self.problem)
+        self.solvers = NlpSolvers(self.problem, params)
         self._bodies_cache: dict[tuple[str, int], list] = {}
         self._solved: OrderedDict[tuple, TransitionResult] = OrderedDict()  # last solution per edge, LRU
         layout = self.problem.layout
