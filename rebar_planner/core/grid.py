@@ -56,9 +56,13 @@ class Bar:
         chi = float(np.dot(np.asarray(point, dtype=float) - self.start, d) / np.dot(d, d))
         return min(1.0, max(0.0, chi))
 
-    def distance_to(self, point: np.ndarray) -> float:
-        """Distance (m) from ``point`` to the bar axis segment."""
-        return float(np.linalg.norm(self.point_at(self.closest_coparameter(point)) - point))
+    def distance_to(self, point: np.ndarray) -> float | np.ndarray:
+        """Distance (m) from ``point`` (3,), or from each of ``points`` (K, 3), to the bar axis segment."""
+        p = np.asarray(point, dtype=float)
+        d = self.end - self.start
+        chi = np.clip((p - self.start) @ d / np.dot(d, d), 0.0, 1.0)
+        distance = np.linalg.norm(p - (self.start + np.multiply.outer(chi, d)), axis=-1)
+        return float(distance) if p.ndim == 1 else distance
 
 
 @dataclass(frozen=True)

@@ -222,10 +222,8 @@ class ModeGraph:
         gap = np.full(len(points), np.inf)
         foot_radius = self.stance.foot_above_bar_m - 0.5 * self.grid.bar_diameter_m
         for bar in self.grid.bars:
-            d = bar.end - bar.start
-            t = np.clip((centres - bar.start) @ d / float(d @ d), 0.0, 1.0)
-            distance = np.linalg.norm(centres - (bar.start + t[:, None] * d), axis=1) - 0.5 * bar.diameter_m
-            gap = np.where(bar_ids == bar.id, gap, np.minimum(gap, distance - foot_radius))
+            distance = bar.distance_to(centres) - 0.5 * bar.diameter_m - foot_radius
+            gap = np.where(bar_ids == bar.id, gap, np.minimum(gap, distance))
         return gap
 
     def slice_index(self, bar_id: int, coparameter: float) -> int:
