@@ -19,11 +19,9 @@ import numpy as np
 import pytest
 
 from rebar_planner.core.control.controller import ControllerParameters, LocomotionController, friction_demand
-from rebar_planner.core.control.loop import run_lockstep
-from rebar_planner.core.control.reference import Reference, held_start
+from rebar_planner.core.control.reference import Reference
 from rebar_planner.core.plan_check import read_plan
-from rebar_planner.core.sim import RebarSim
-from rebar_planner.core.tracking import tracking_report
+from test.support.lockstep_plan import run_plan_in_process
 
 PLAN_DIR = Path(__file__).resolve().parent / "data" / "plans" / "case1_real"
 HOLD_S = 0.5
@@ -58,18 +56,8 @@ def test_plan_data_is_the_real_case1_plan(written_plan):
 @pytest.mark.slow
 def test_real_plan_in_process_tracks_its_first_11_transitions(robot, case1_grid, written_plan):
     plan = written_plan.trajectory
-    sim = RebarSim(robot, case1_grid)
-    sim.reset(np.concatenate([plan.base_pose[0], plan.joint_positions[0]]))
-    controller = LocomotionController(robot, WIDENING)
-    controller.update_state(sim.read_sensors())
-    controller.execute(Reference(held_start(robot, plan, HOLD_S), robot), sim.time_s)
-    record = run_lockstep(sim, controller, HOLD_S + TRACKED_S).arrays()
-    moving = record["time_s"] >= HOLD_S - 1e-9
-    r = {k: v[moving] for k, v in record.items()}
-    report = tracking_report(r["time_s"], r["base_position"], r["base_quat"], r["reference_base_position"],
-                             r["reference_base_quat"], r["foot_positions"], r["reference_foot_positions"],
-                             r["planned_contact"], r["measured_contact"], case1_grid,
-                             foot_radius_m=robot.config.foot_radius_m)
+    record, _, report = run_plan_in_process(robot, case1_grid, plan, HOLD_S, run_s=HOLD_S + TRACKED_S,
+                                            params=WIDENING)
     assert record["base_position"][:, 2].min() > plan.base_pose[:, 2].min() - MAX_SAG_M
     assert len(report.landings) == 11
     for landing in report.landings:

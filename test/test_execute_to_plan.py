@@ -13,13 +13,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rebar_planner.core.control.controller import LocomotionController
-from rebar_planner.core.control.loop import run_lockstep
-from rebar_planner.core.control.reference import Reference, held_start
-from rebar_planner.core.sim import RebarSim
+from rebar_planner.core.control.reference import held_start
 from rebar_planner.core.to.example_lead import straight_lead
 from rebar_planner.core.to.example_plan import load_trajectory, save_trajectory, straight_plan
-from rebar_planner.core.tracking import tracking_report
+from test.support.lockstep_plan import run_plan_in_process
 
 CASE1 = Path(__file__).resolve().parents[1] / "config" / "grids" / "case1.yaml"
 STEPS = 10
@@ -72,18 +69,7 @@ def test_held_start_stands_still_on_the_first_knot_then_runs_the_plan(robot, pla
 
 @pytest.mark.slow
 def test_to_plan_in_process_lands_every_foot_on_its_bar(robot, case1_grid, plan, planned_landings):
-    sim = RebarSim(robot, case1_grid)
-    sim.reset(np.concatenate([plan.base_pose[0], plan.joint_positions[0]]))
-    controller = LocomotionController(robot)
-    controller.update_state(sim.read_sensors())
-    controller.execute(Reference(held_start(robot, plan, HOLD_S), robot), sim.time_s)
-    record = run_lockstep(sim, controller, controller.reference.duration_s + SETTLE_S).arrays()
-    moving = record["time_s"] >= HOLD_S - 1e-9
-    r = {k: v[moving] for k, v in record.items()}
-    report = tracking_report(r["time_s"], r["base_position"], r["base_quat"], r["reference_base_position"],
-                             r["reference_base_quat"], r["foot_positions"], r["reference_foot_positions"],
-                             r["planned_contact"], r["measured_contact"], case1_grid,
-                             foot_radius_m=robot.config.foot_radius_m)
+    record, moving, report = run_plan_in_process(robot, case1_grid, plan, HOLD_S, settle_s=SETTLE_S)
     _assert_issue_6(report, record["base_position"][:, 2], plan, planned_landings)
     # The hold kept the robot on the plan's first knot: the motion starts where it was planned.
     start = np.flatnonzero(moving)[0]

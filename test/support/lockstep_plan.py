@@ -1,0 +1,33 @@
+"""Run a planned WholeBodyTrajectory in process (lockstep sim + controller) and report its tracking."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rebar_planner.core.control.controller import ControllerParameters, LocomotionController
+from rebar_planner.core.control.loop import run_lockstep
+from rebar_planner.core.control.reference import Reference, held_start
+from rebar_planner.core.sim import RebarSim
+from rebar_planner.core.tracking import TrackingReport, tracking_report
+
+
+def run_plan_in_process(robot, grid, plan, hold_s: float, run_s: float | None = None, settle_s: float = 0.0,
+                        params: ControllerParameters | None = None
+                        ) -> tuple[dict[str, np.ndarray], np.ndarray, TrackingReport]:
+    """Reset the sim to the plan's first knot, hold it ``hold_s``, then track for ``run_s`` s in all
+    (None: the whole reference plus ``settle_s``). Returns the record, the mask of its samples after
+    the hold, and the tracking report over those."""
+    sim = RebarSim(robot, grid)
+    sim.reset(np.concatenate([plan.base_pose[0], plan.joint_positions[0]]))
+    controller = LocomotionController(robot, params) if params is not None else LocomotionController(robot)
+    controller.update_state(sim.read_sensors())
+    controller.execute(Reference(held_start(robot, plan, hold_s), robot), sim.time_s)
+    duration_s = run_s if run_s is not None else controller.reference.duration_s + settle_s
+    record = run_lockstep(sim, controller, duration_s).arrays()
+    moving = record["time_s"] >= hold_s - 1e-9
+    r = {k: v[moving] for k, v in record.items()}
+    report = tracking_report(r["time_s"], r["base_position"], r["base_quat"], r["reference_base_position"],
+                             r["reference_base_quat"], r["foot_positions"], r["reference_foot_positions"],
+                             r["planned_contact"], r["measured_contact"], grid,
+                             foot_radius_m=robot.config.foot_radius_m)
+    return record, moving, report
