@@ -74,10 +74,6 @@ def _rpy(rotation: np.ndarray) -> np.ndarray:
                      np.arctan2(rotation[1, 0], rotation[0, 0])])
 
 
-def _skew(v: np.ndarray) -> np.ndarray:
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
-
-
 class CentroidalMpc:
     """Builds and solves the condensed MPC QP for a robot of mass ``mass_kg`` and body inertia ``inertia``."""
 

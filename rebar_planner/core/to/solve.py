@@ -15,6 +15,7 @@ from collections import OrderedDict
 from dataclasses import dataclass, field
 
 import numpy as np
+import pinocchio as pin
 
 from rebar_planner.core.grid import RebarGrid
 from rebar_planner.core.modes import Mode
@@ -51,10 +52,6 @@ class TransitionResult:
     solver: str = ""
     landing_bar_id: int = -1
     decision: np.ndarray | None = field(default=None, repr=False)  # raw NLP solution, for warm starts
-
-
-def _skew(v: np.ndarray) -> np.ndarray:
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
 def state_from_configuration(q: np.ndarray, h: np.ndarray, chi: float) -> np.ndarray:
@@ -274,7 +271,7 @@ class TransitionSolver:
             arms = robot.foot_positions(q)[stance] - foot_drop - robot.com(q)
             rate = (xdes[k + 1, :6] - xdes[k, :6]) / p.dt_s
             rate[2] += mass * p.gravity_mps2
-            A = np.vstack([np.hstack([np.eye(3)] * len(stance)), np.hstack([_skew(a) for a in arms])])
+            A = np.vstack([np.hstack([np.eye(3)] * len(stance)), np.hstack([pin.skew(a) for a in arms])])
             forces[k] = np.linalg.lstsq(A, rate, rcond=None)[0].reshape(len(stance), 3)
         return forces
 
