@@ -8,7 +8,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from rebar_planner.core.control.mpc import CentroidalMpc, CentroidalState, MpcParameters, _rpy
+from rebar_planner.core.control.mpc import CentroidalMpc, CentroidalState, MpcParameters
 from rebar_planner.core.control.reference import (
     GRAVITY_M_S2,
     Reference,
@@ -27,8 +27,8 @@ def setup(crawl_references):
 
 def _state_from_reference(ref: Reference, t: float) -> CentroidalState:
     s = ref.sample(t)
-    return CentroidalState(rpy=_rpy(s.base_rotation), com=s.com, angular_velocity=s.base_angular_velocity,
-                           com_velocity=s.com_velocity)
+    return CentroidalState(rpy=pin.rpy.matrixToRpy(s.base_rotation), com=s.com,
+                           angular_velocity=s.base_angular_velocity, com_velocity=s.com_velocity)
 
 
 def _check_pyramids(forces: np.ndarray, contact: np.ndarray, mu: float, fmin: float) -> None:

@@ -14,7 +14,7 @@ import numpy as np
 import pinocchio as pin
 
 from rebar_planner.core.control.estimator import EstimatorParameters, StateEstimator
-from rebar_planner.core.control.mpc import CentroidalMpc, CentroidalState, MpcParameters, MpcSolution, _rpy
+from rebar_planner.core.control.mpc import CentroidalMpc, CentroidalState, MpcParameters, MpcSolution
 from rebar_planner.core.control.reference import CrawlParameters, Reference, stand_reference_from_state
 from rebar_planner.core.control.threads import limit_blas_threads
 from rebar_planner.core.control.wbc import WbcParameters, WbcSolution, WholeBodyController
@@ -110,7 +110,7 @@ class LocomotionController:
         if self._q is None:
             raise RuntimeError("stand: no state received yet")
         feet = self.robot.foot_positions(self._q)
-        yaw = float(_rpy(pin.Quaternion(self._q[6], *self._q[3:6]).matrix())[2])
+        yaw = float(pin.rpy.matrixToRpy(pin.Quaternion(self._q[6], *self._q[3:6]).matrix())[2])
         p = params or CrawlParameters(stand_up_s=self.p.stand_up_s)
         self.execute(Reference(stand_reference_from_state(self.robot, self._q[0:3], yaw, feet, p), self.robot), now_s)
 
@@ -173,7 +173,7 @@ class LocomotionController:
         model, data = self.robot.model, self.robot.data
         com = pin.centerOfMass(model, data, q, v).copy()
         rotation = pin.Quaternion(q[6], q[3], q[4], q[5]).normalized().matrix()
-        return CentroidalState(rpy=_rpy(rotation), com=com, angular_velocity=rotation @ v[3:6],
+        return CentroidalState(rpy=pin.rpy.matrixToRpy(rotation), com=com, angular_velocity=rotation @ v[3:6],
                                com_velocity=data.vcom[0].copy())
 
 

@@ -68,12 +68,6 @@ class MpcSolution:
     info: dict = field(default_factory=dict)
 
 
-def _rpy(rotation: np.ndarray) -> np.ndarray:
-    """Roll, pitch, yaw (rad) of a rotation matrix (Z-Y-X convention)."""
-    return np.array([np.arctan2(rotation[2, 1], rotation[2, 2]), -np.arcsin(np.clip(rotation[2, 0], -1.0, 1.0)),
-                     np.arctan2(rotation[1, 0], rotation[0, 0])])
-
-
 class CentroidalMpc:
     """Builds and solves the condensed MPC QP for a robot of mass ``mass_kg`` and body inertia ``inertia``."""
 

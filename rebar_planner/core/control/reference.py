@@ -80,7 +80,7 @@ class Reference:
         self.com = np.array(coms)
         self.com_velocity = np.gradient(self.com, self.t, axis=0)
         # Every linearly interpolated field in one (K, D) table: one interpolation per sample.
-        self.rpy = np.unwrap(np.array([_rpy(r) for r in self.rotations]), axis=0)
+        self.rpy = np.unwrap(np.array([pin.rpy.matrixToRpy(r) for r in self.rotations]), axis=0)
         fields = {"base_position": self.base_position, "base_linear_velocity": self.base_velocity,
                   "base_angular_velocity": self.angular_velocity, "base_linear_acceleration": self.base_acceleration,
                   "base_angular_acceleration": self.angular_acceleration, "joint_positions": self.joints,
@@ -133,12 +133,6 @@ class Reference:
         t = min(max(float(time_s), 0.0), self.duration_s)
         k = int(np.clip(np.searchsorted(self.t, t + 1e-12, side="right") - 1, 0, len(self.t) - 1))
         return self.contact[k].copy()
-
-
-def _rpy(rotation: np.ndarray) -> np.ndarray:
-    """Roll, pitch, yaw (rad) of a rotation matrix (Z-Y-X convention)."""
-    return np.array([np.arctan2(rotation[2, 1], rotation[2, 2]), -np.arcsin(np.clip(rotation[2, 0], -1.0, 1.0)),
-                     np.arctan2(rotation[1, 0], rotation[0, 0])])
 
 
 def _angular_velocities(rotations: np.ndarray, t: np.ndarray) -> np.ndarray:
