@@ -13,11 +13,28 @@ import pytest
 from rebar_planner.core.grid import Obstacle, RebarGrid, load_grid
 from rebar_planner.core.modes import Mode, ModeFamily
 from rebar_planner.core.to.check import check_transition
-from rebar_planner.core.to.clearance import clearance_planes, sphere_distance, swing_foot_bodies
+from rebar_planner.core.to.clearance import (
+    clear_along_segment,
+    clearance_planes,
+    distance_lower_bounds,
+    min_clearance,
+    path_is_clear,
+    sphere_distance,
+    supporting_plane,
+    swing_foot_bodies,
+)
 from rebar_planner.core.to.desired import swing_spline
 from rebar_planner.core.to.example_lead import straight_lead, with_landing
 from rebar_planner.core.to.parameters import TOParameters
-from rebar_planner.core.to.solve import INFEASIBLE, OK, TransitionSolver, validate_transition
+from rebar_planner.core.to.solve import (
+    INFEASIBLE,
+    OK,
+    TransitionSolver,
+    configuration_from_state,
+    state_from_configuration,
+    validate_transition,
+)
+from rebar_planner.core.to.symbolic import euler_zyx_from_quaternion, quaternion_from_euler_zyx
 
 GRID = Path(__file__).resolve().parents[1] / "config" / "grids" / "case1.yaml"
 
@@ -61,6 +78,111 @@ def test_clearance_half_spaces_are_conservative(grid):
         for probe in probes:
             if plane[:3] @ probe - plane[3] >= 0.0:
                 assert sphere_distance(probe, 0.02, nearest)[0] >= -1e-9
+
+
+def _random_swing_paths(rng: np.random.Generator, count: int) -> list[np.ndarray]:
+    """Arcs over case1's middle, low enough to graze bars and obstacles."""
+    paths = []
+    for _ in range(count):
+        a = rng.uniform([0.4, 0.3, 0.0], [1.4, 1.2, 0.04])
+        b = a + rng.normal(0.0, 0.15, 3)
+        lift = rng.uniform(0.0, 0.08) * np.sin(np.linspace(0.0, np.pi, 51))
+        paths.append(np.linspace(a, b, 51) + lift[:, None] * [0.0, 0.0, 1.0])
+    return paths
+
+
+def test_clearance_planes_are_the_nearest_supporting_planes_of_each_knot(grid):
+    """The batched planes equal, knot by knot, the supporting planes of the nearest bodies in reach."""
+    bodies = swing_foot_bodies(grid, landing_bar_id=13)
+    rng = np.random.default_rng(1)
+    for path in _random_swing_paths(rng, 4):
+        by_distance = [sorted((supporting_plane(c, 0.02, body) for body in bodies), key=lambda dp: dp[0]) for c in path]
+        for slots, activation in [(4, 0.15), (2, 0.03)]:
+            planes = clearance_planes(path, 0.02, bodies, slots, activation)
+            for k, candidates in enumerate(by_distance):
+                near = [plane for distance, plane in candidates if distance < activation][:slots]
+                assert np.allclose(planes[k, :len(near)], np.reshape(near, (-1, 4)), atol=1e-12)
+                assert np.all(planes[k, len(near):, 3] <= -1e2)  # the unused slots hold the inactive plane
+
+
+def test_path_clearance_bounds_agree_with_coal(grid):
+    """The cheap lower bounds never exceed coal's distance, and the bounded path check agrees with coal."""
+    bodies = swing_foot_bodies(grid, landing_bar_id=13)
+    rng = np.random.default_rng(2)
+    verdicts = set()
+    for path in _random_swing_paths(rng, 12):
+        exact = np.array([[sphere_distance(c, 0.02, body)[0] for c in path] for body in bodies])
+        assert np.all(distance_lower_bounds(bodies, path, 0.02) <= exact + 1e-12)
+        smallest = min(min_clearance(c, 0.02, bodies)[0] for c in path)
+        for tolerance in (1e-6, 0.01, -0.01):
+            verdict = path_is_clear(path, 0.02, bodies, tolerance)
+            assert verdict == (smallest >= -tolerance), (smallest, tolerance)
+            verdicts.add(verdict)
+    assert verdicts == {True, False}  # the paths exercised both outcomes
+
+
+def test_clear_landing_points_avoid_an_obstacle_on_the_bar(grid):
+    bar = grid.bar(13)
+    middle = 0.5 * (bar.start + bar.end)
+    block = Obstacle(99, center=middle, size=np.array([0.05, 0.05, 0.05]), yaw_rad=0.3)
+    blocked = RebarGrid(grid.name + "_blocked", grid.bars, (*grid.obstacles, block), grid.start, grid.goal,
+                        grid.frame_id, grid.bar_diameter_m)
+    bodies = swing_foot_bodies(blocked, landing_bar_id=13)
+    lift = np.array([0.0, 0.0, 0.5 * bar.diameter_m + 0.02])
+    chis, clear = clear_along_segment(bar.start + lift, bar.end + lift, 0.02, bodies, 0.003, 0.005)
+    assert chis[0] == 0.0 and chis[-1] == 1.0 and np.all(np.diff(chis) <= 0.005 / bar.length_m + 1e-12)
+    assert not clear[np.argmin(np.abs(chis - 0.5))]
+    for chi, free in zip(chis, clear, strict=True):
+        distance = min_clearance(bar.start + lift + chi * (bar.end - bar.start), 0.02, bodies)[0]
+        assert free == (distance >= 0.003)
+    assert clear.any()
+
+
+def test_closed_form_euler_conversions_match_scipy():
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(4)
+    euler = rng.uniform([-np.pi, -1.5, -np.pi], [np.pi, 1.5, np.pi], size=(200, 3))
+    quat = Rotation.from_euler("ZYX", euler).as_quat()
+    ours = quaternion_from_euler_zyx(euler)
+    assert np.allclose(ours * np.sign(np.sum(ours * quat, axis=1))[:, None], quat, atol=1e-12)
+    assert np.allclose(euler_zyx_from_quaternion(quat), euler, atol=1e-9)
+    assert np.allclose(euler_zyx_from_quaternion(quat[7]), euler[7], atol=1e-9)  # one, not a stack
+
+
+def test_state_conversions_of_a_stack_equal_those_of_each_row(robot):
+    rng = np.random.default_rng(5)
+    qs = np.array([robot.nominal_configuration(*rng.uniform(0.0, 1.0, 2), rng.uniform(-3.0, 3.0)) for _ in range(5)])
+    qs[:, 7:] += rng.normal(0.0, 0.1, (5, robot.nj))
+    hs = rng.normal(size=(5, 6))
+    xs = state_from_configuration(qs, hs, 0.25)
+    for q, h, x in zip(qs, hs, xs, strict=True):
+        assert np.allclose(state_from_configuration(q, h, 0.25), x)
+        q_back, h_back = configuration_from_state(x, robot.nj)
+        assert np.allclose(q_back * np.sign(q_back[6] * q[6]), q, atol=1e-12) and np.allclose(h_back, h)
+    q_back, h_back = configuration_from_state(xs, robot.nj)
+    assert q_back.shape == qs.shape and h_back.shape == hs.shape
+
+
+@pytest.mark.slow
+def test_assembled_constraint_jacobian_matches_casadi_differentiation(robot, monkeypatch):
+    """ipopt's jac_g, assembled from the per-stage Jacobians, equals casadi's Jacobian of g."""
+    import casadi as cs
+
+    from rebar_planner.core.to.transcription import TransitionProblem
+
+    monkeypatch.setenv("REBAR_TO_NO_COMPILE", "1")  # the assembly is the same on compiled functions
+    problem = TransitionProblem(robot, TOParameters(knots=3))
+    nlp = problem.nlp
+    reference = cs.Function("reference", [nlp["x"], nlp["p"]], [nlp["g"], cs.jacobian(nlp["g"], nlp["x"])])
+    assembled = problem.constraint_jacobian()
+    rng = np.random.default_rng(6)
+    for _ in range(3):
+        w, p = rng.normal(scale=0.2, size=problem.n_w), rng.normal(size=nlp["p"].shape[0])
+        (g, jac), (g_ref, jac_ref) = assembled(w, p), reference(w, p)
+        assert np.abs(g.full() - g_ref.full()).max() <= 1e-12
+        assert np.abs(jac.full() - jac_ref.full()).max() <= 1e-9
+        assert jac.sparsity() == jac_ref.sparsity()  # no structural zeros added: ipopt factorises this pattern
 
 
 @pytest.mark.slow
@@ -235,3 +357,38 @@ def test_chaining_from_the_lead_modes_keeps_the_landed_foot(robot, grid, solver,
     landed = robot.foot_positions(first.final_state[:robot.nq])[list(robot.legs).index("RL")]
     stays = result.trajectory.foot_positions[:, list(robot.legs).index("RL")]
     assert np.abs(stays - landed).max() <= 1e-3
+
+
+@pytest.mark.slow
+def test_a_landing_blocked_in_x_des_moves_to_a_free_point_of_its_bar(robot, grid, solver):
+    """An obstacle where the contact projection puts the landing foot: x_des lands beside it and
+    the TO solves (with the landing inside it the linearised clearance leaves no touch-down)."""
+    from rebar_planner.core.to.desired import LandingClearance, desired_trajectory, transition_geometry
+
+    lead = straight_lead(robot, grid, 1)
+    source, destination = lead.modes[0], lead.modes[1]
+    geometry = transition_geometry(robot, grid, source, destination)
+    p = solver.params
+
+    def x_des(on: RebarGrid, landing: LandingClearance | None):
+        return desired_trajectory(robot, on, transition_geometry(robot, on, source, destination), None, p.knots,
+                                  p.dt_s, p.swing_apex_height_m, np.random.default_rng(0), solver.projection,
+                                  balance=p.balance_com, landing=landing)
+
+    sliding = x_des(grid, None)
+    assert sliding.success
+    landed = geometry.landing_target(sliding.landing_coparameter)
+    block = Obstacle(99, center=landed - [0.0, 0.0, 0.02], size=np.array([0.03, 0.03, 0.03]), yaw_rad=0.5)
+    blocked = RebarGrid(grid.name + "_blocked", grid.bars, (*grid.obstacles, block), grid.start, grid.goal,
+                        grid.frame_id, grid.bar_diameter_m)
+    bodies = swing_foot_bodies(blocked, geometry.landing_bar_id)
+    radius = robot.config.foot_radius_m
+    assert min_clearance(landed, radius, bodies)[0] < 0.0  # the sliding projection lands inside the block
+    moved = x_des(blocked, LandingClearance(bodies, radius, p.landing_clearance_m, p.landing_search_step_m))
+    assert moved.success
+    assert min_clearance(geometry.landing_target(moved.landing_coparameter), radius, bodies)[0] >= p.landing_clearance_m
+    result = solver.solve(blocked, source, destination, seed=0)
+    assert result.success, result.message
+    report = check_transition(robot, blocked, source, destination, result.trajectory, result.landing_coparameter,
+                              p.friction_coefficient)
+    assert report.ok, report.failures

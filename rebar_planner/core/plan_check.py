@@ -12,8 +12,8 @@ knots ``segment_starts[i] .. segment_starts[i+1]``) it checks:
   also not slide (displacement over the transition). plan.json's own foothold points must
   lie on their bars at their coparameters.
 - ``clearance``: every foot sphere keeps a coal signed distance >= 0 (up to the NLP's
-  constraint tolerance) to every obstacle at every knot, and the swing foot to every bar but
-  the one it lands on.
+  constraint tolerance) to every obstacle at every knot, and the swing foot to every bar, its
+  landing bar too until the knot where it touches down.
 - ``mode_sequence``: consecutive modes follow the footfall sequence and core/modes.py's
   semantics (the swing foot lands, the next swing foot was in stance, the other feet stay
   on the same bars at the same coparameters), and the trajectory's contact flags match.
@@ -380,13 +380,14 @@ def _check_transition(index: int, source: Mode, destination: Mode, trajectory: W
         if landing_error > tol.foothold_m:
             check.fail(FOOTHOLD, f"landing foot {swing_leg} is {1e3 * landing_error:.3f} mm off bar {landing_bar_id}")
 
-    # clearance: every foot to every obstacle, the swing foot to every bar but its landing bar
+    # clearance: every foot to every obstacle, the swing foot to every bar (its landing bar but at touch-down)
     for k in range(start, end + 1):
         for leg in range(4):
             check.min_obstacle_clearance_m = min(check.min_obstacle_clearance_m,
                                                  grid.obstacle_clearance(feet[k, leg], radius))
         check.min_bar_clearance_m = min(check.min_bar_clearance_m,
-                                        bars.min_distance(feet[k, swing], radius, {landing_bar_id}))
+                                        bars.min_distance(feet[k, swing], radius,
+                                                          {landing_bar_id} if k == end else set()))
     if check.min_obstacle_clearance_m < -tol.obstacle_clearance_m:
         check.fail(CLEARANCE, f"a foot penetrates an obstacle by {1e3 * -check.min_obstacle_clearance_m:.3f} mm")
     if check.min_bar_clearance_m < -tol.bar_clearance_m:

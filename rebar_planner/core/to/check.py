@@ -70,7 +70,7 @@ def check_transition(robot: RobotModel, grid: RebarGrid, source: Mode, destinati
     dt = np.diff(trajectory.time_s)
     qs = np.hstack([trajectory.base_pose, trajectory.joint_positions])
     radius = robot.config.foot_radius_m
-    bars = [bar_body(grid, bar.id) for bar in grid.bars if bar.id != landing_bar.id]
+    bars = [bar_body(grid, bar.id) for bar in grid.bars]
     contact_offset = np.array([0.0, 0.0, radius])
     for k in range(K):
         q = qs[k]
@@ -79,8 +79,9 @@ def check_transition(robot: RobotModel, grid: RebarGrid, source: Mode, destinati
             report.foothold_error_m = max(report.foothold_error_m, float(np.linalg.norm(feet[leg] - targets[leg])))
         foot = feet[swing]
         clearance = grid.obstacle_clearance(foot, radius)
-        for body in bars:
-            clearance = min(clearance, sphere_distance(foot, radius, body)[0])
+        for body in bars:  # the landing bar too, but where the foot touches down on it
+            if k < K - 1 or body.bar_id != landing_bar.id:
+                clearance = min(clearance, sphere_distance(foot, radius, body)[0])
         report.min_clearance_m = min(report.min_clearance_m, clearance)
         if k == K - 1:
             report.landing_error_m = float(np.linalg.norm(foot - landing_target))

@@ -6,7 +6,10 @@ foot anywhere on its bar). Between them the swing foot follows a cubic spline fr
 lift-off to landing over an apex; the rest of the body is interpolated and each knot is
 pulled back onto its contacts, which gives a kinematically consistent x_des. The
 destination projection also places the CoM over both this step's and the next step's
-support triangles (core/balance.py), so x_des stays statically balanced.
+support triangles (core/balance.py), so x_des stays statically balanced. Where that
+projection slides the landing foot against another bar or an obstacle, the foot is moved
+to the nearest free point of its bar: the TO linearises its clearance at x_des and could
+not get out of such a touch-down.
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ from rebar_planner.core.projection import (
     sample_configuration,
 )
 from rebar_planner.core.robot import RobotModel
+from rebar_planner.core.to.clearance import CollisionBody, clear_along_segment, path_is_clear
 
 
 @dataclass
@@ -50,6 +54,17 @@ class TransitionGeometry:
         """CoM ground point (m) balanced on this transition's stance and the next one's (core/balance.py)."""
         shared = [t for leg, t in zip(self.stance_legs, self.stance_targets, strict=True) if leg != self.next_swing_leg]
         return balance_point(self.stance_targets, np.array(shared), self.landing_target(chi))
+
+
+@dataclass(frozen=True)
+class LandingClearance:
+    """Where the swing foot (a ``radius_m`` sphere) may touch down: ``clearance_m`` (m) from every
+    one of ``bodies``, searched every ``step_m`` (m) along the landing bar."""
+
+    bodies: list[CollisionBody]
+    radius_m: float
+    clearance_m: float
+    step_m: float
 
 
 @dataclass
@@ -113,9 +128,10 @@ def default_lift_off(robot: RobotModel, grid: RebarGrid, geometry: TransitionGeo
 def desired_trajectory(robot: RobotModel, grid: RebarGrid, geometry: TransitionGeometry,
                        initial_configuration: np.ndarray | None, knots: int, dt_s: float, apex_height_m: float,
                        rng: np.random.Generator, params: ProjectionParameters,
-                       balance: bool = True) -> DesiredTrajectory:
+                       balance: bool = True, landing: LandingClearance | None = None) -> DesiredTrajectory:
     """Project sampled configurations onto both modes and build x_des between them; with
-    ``balance`` the projections also put the CoM over the stance (TransitionGeometry.balance_point)."""
+    ``balance`` the projections also put the CoM over the stance (TransitionGeometry.balance_point),
+    with ``landing`` the swing foot lands clear of other bars and obstacles where its bar allows."""
     legs = list(robot.legs)
     swing = legs.index(geometry.swing_leg)
     fixed = dict(zip(geometry.stance_legs, geometry.stance_targets, strict=True))
@@ -142,11 +158,14 @@ def desired_trajectory(robot: RobotModel, grid: RebarGrid, geometry: TransitionG
     feet[swing] = geometry.landing_target(geometry.landing_guess)
     base, yaw = nominal_base_pose(robot, feet)
     on_bar = BarConstraint(geometry.swing_leg, geometry.landing_start, geometry.landing_end, geometry.landing_guess)
-    destination = _project_balanced(robot, sample_configuration(robot, rng, base, yaw, params), fixed, on_bar,
-                                    params, geometry.balance_point(geometry.landing_guess) if balance else None)
+    sample = sample_configuration(robot, rng, base, yaw, params)
+    destination = _project_balanced(robot, sample, fixed, on_bar, params,
+                                    geometry.balance_point(geometry.landing_guess) if balance else None)
     if not destination.success:
         return DesiredTrajectory(False, f"destination mode: {destination.message}")
     chi = float(destination.coparameter)
+    if landing is not None:
+        destination, chi = _land_clear(robot, geometry, destination, chi, sample, fixed, params, balance, landing)
 
     path = swing_spline(lift_off, geometry.landing_target(chi), apex_height_m, knots)
     interp = ProjectionParameters(**{**params.__dict__, "max_iterations": 15, "tolerance_m": 1e-6})
@@ -161,6 +180,29 @@ def desired_trajectory(robot: RobotModel, grid: RebarGrid, geometry: TransitionG
     qs = np.array(qs)
     momenta = centroidal_momenta(robot, qs, dt_s)
     return DesiredTrajectory(True, "projected", qs, momenta, path, chi, q_start)
+
+
+def _land_clear(robot: RobotModel, geometry: TransitionGeometry, destination: ProjectionResult, chi: float,
+                sample: np.ndarray, fixed: dict[str, np.ndarray], params: ProjectionParameters, balance: bool,
+                landing: LandingClearance) -> tuple[ProjectionResult, float]:
+    """The destination projection, or one with the landing foot fixed at the nearest free point of
+    its bar (on either side) where the sliding projection put it against another bar or an obstacle:
+    there the TO's clearance half-spaces and the landing constraint leave no feasible touch-down."""
+    target = geometry.landing_target(chi)
+    if path_is_clear(target[None], landing.radius_m, landing.bodies, -landing.clearance_m):
+        return destination, chi
+    # One search step of margin, so that the TO may still slide the landing a little.
+    chis, clear = clear_along_segment(geometry.landing_start, geometry.landing_end, landing.radius_m,
+                                      landing.bodies, landing.clearance_m + landing.step_m, landing.step_m)
+    below, above = chis[clear & (chis < chi)], chis[clear & (chis > chi)]
+    candidates = sorted([*below[-1:], *above[:1]], key=lambda c: abs(c - chi))
+    for free in candidates:
+        moved = _project_balanced(robot, sample, {**fixed, geometry.swing_leg: geometry.landing_target(free)}, None,
+                                  params, geometry.balance_point(free) if balance else None)
+        if moved.success:
+            return ProjectionResult(True, moved.configuration, float(free), moved.residual_m, moved.iterations,
+                                    moved.message), float(free)
+    return destination, chi
 
 
 def _project_balanced(robot: RobotModel, q: np.ndarray, fixed: dict[str, np.ndarray], on_bar: BarConstraint | None,

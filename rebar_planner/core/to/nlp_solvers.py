@@ -2,9 +2,10 @@
 
 Each method gets one casadi solver per iteration budget, built on first use from the
 ``TransitionProblem``'s NLP. The Lagrangian Hessian is passed as ``hess_lag``: exact, from
-the compiled per-stage curvature functions, or Gauss-Newton (the cost's constant Hessian);
-with Gauss-Newton ipopt stops at a feasible point whose cost has settled (its
-acceptable-level test), since the duals converge slowly without constraint curvature.
+the compiled per-stage curvature functions, or Gauss-Newton (the cost's constant Hessian).
+ipopt also gets ``jac_g``, assembled from the compiled per-stage Jacobians. With
+Gauss-Newton ipopt stops at a feasible point whose cost has settled (its acceptable-level
+test), since the duals converge slowly without constraint curvature.
 """
 
 from __future__ import annotations
@@ -39,6 +40,19 @@ class NlpSolvers:
         self.problem = problem
         self.params = params if params is not None else problem.params  # solver settings (Hessian, tolerances)
         self._solvers: dict[tuple[str, int], cs.Function] = {}
+        self._derivatives: dict[tuple, cs.Function] = {}  # shared by the solvers of every budget
+
+    def _derivative(self, kind: str, upper_triangular: bool = False) -> cs.Function:
+        """The problem's ``jac_g`` or ``hess_lag`` function, built once (each costs tens of ms)."""
+        key = (kind, upper_triangular)
+        if key not in self._derivatives:
+            if kind == "jacobian":
+                self._derivatives[key] = self.problem.constraint_jacobian()
+            elif kind == "exact":
+                self._derivatives[key] = self.problem.exact_hessian(upper_triangular)
+            else:
+                self._derivatives[key] = self.problem.gauss_newton_hessian(upper_triangular)
+        return self._derivatives[key]
 
     def options(self, method: str, max_iterations: int) -> tuple[str, dict]:
         params = self.params
@@ -46,13 +60,18 @@ class NlpSolvers:
         common = {"print_time": bool(os.environ.get("REBAR_TO_PRINT_LEVEL")), "calc_lam_p": False}
         exact = params.hessian == "exact"
         if method == "ipopt":
-            common["hess_lag"] = (self.problem.exact_hessian(upper_triangular=True) if exact
-                                  else self.problem.gauss_newton_hessian(upper_triangular=True))
+            # Both derivatives given: casadi's own would cost a third of each iteration and
+            # 80 ms per solver built (one per iteration budget).
+            common["hess_lag"] = self._derivative(params.hessian, upper_triangular=True)
+            common["jac_g"] = self._derivative("jacobian")
             ipopt = {"max_iter": max_iterations, "print_level": int(os.environ.get("REBAR_TO_PRINT_LEVEL", "0")),
                      "sb": "yes", "tol": dual_tol, "dual_inf_tol": dual_tol, "compl_inf_tol": 1e-4,
                      "constr_viol_tol": tol, "mu_strategy": "adaptive", "mu_init": 1e-3,
+                     # The primal iterate starts where it is given; bound multipliers (zero unless a
+                     # previous round passes its own) start at ipopt's default 1e-3: at 1e-6 the
+                     # first steps crawl (a fifth more iterations on the case1 lead).
                      "warm_start_init_point": "yes", "warm_start_bound_push": 1e-6,
-                     "warm_start_mult_bound_push": 1e-6}
+                     "warm_start_mult_bound_push": 1e-3}
             if not exact:
                 # Gauss-Newton is slow in the duals: accept a feasible point whose cost has settled.
                 ipopt.update({"acceptable_iter": 3, "acceptable_tol": 1e6, "acceptable_dual_inf_tol": 1e10,
@@ -60,8 +79,7 @@ class NlpSolvers:
                               "acceptable_obj_change_tol": 1e-5})
             return "ipopt", {**common, "ipopt": ipopt}
         if method == "sqp":
-            common["hess_lag"] = (self.problem.exact_hessian(upper_triangular=False) if exact
-                                  else self.problem.gauss_newton_hessian(upper_triangular=False))
+            common["hess_lag"] = self._derivative(params.hessian, upper_triangular=False)
             if exact:  # OSQP needs a convex QP (eigen-clip and eigen-reflect crash casadi 3.8.2 here)
                 common.update({"convexify_strategy": "regularize", "convexify_margin": 1e-6})
             # OSQP was the fastest of casadi's QP plugins on this QP (proxqp about 10x slower).

@@ -35,6 +35,7 @@ class TOParameters:
     clearance_activation_m: float = 0.15  # objects farther than this from the swing foot are skipped
     clearance_rounds: int = 2  # re-linearisations of the clearance constraints
     landing_clearance_m: float = 0.003  # touch-down keeps this gap to other bars and obstacles (next lift-off)
+    landing_search_step_m: float = 0.005  # x_des moves a blocked landing to a free bar point found at this spacing
     cost_max: float = 1.0e4  # J_max: a larger optimal cost is reported COST_ABOVE_MAX
     solver: str = "ipopt"  # sqp | ipopt | fatrop
     hessian_regularization: float = 0.0  # added to the Lagrangian Hessian's diagonal

@@ -21,8 +21,13 @@ from rebar_planner.core.grid import RebarGrid
 from rebar_planner.core.modes import Mode
 from rebar_planner.core.projection import ProjectionParameters
 from rebar_planner.core.robot import RobotModel
-from rebar_planner.core.to.clearance import clearance_planes, min_clearance, swing_foot_bodies
-from rebar_planner.core.to.desired import DesiredTrajectory, desired_trajectory, transition_geometry
+from rebar_planner.core.to.clearance import clearance_planes, path_is_clear, swing_foot_bodies
+from rebar_planner.core.to.desired import (
+    DesiredTrajectory,
+    LandingClearance,
+    desired_trajectory,
+    transition_geometry,
+)
 from rebar_planner.core.to.nlp_solvers import NlpSolvers
 from rebar_planner.core.to.parameters import SOLVERS, TOParameters
 from rebar_planner.core.to.symbolic import euler_zyx_from_quaternion, quaternion_from_euler_zyx
@@ -55,14 +60,18 @@ class TransitionResult:
 
 
 def state_from_configuration(q: np.ndarray, h: np.ndarray, chi: float) -> np.ndarray:
-    """TO state [h, p_b, euler_zyx, q_j, chi] from a pinocchio configuration and momentum."""
-    return np.concatenate([h, q[:3], euler_zyx_from_quaternion(q[3:7]), q[7:], [chi]])
+    """TO state [h, p_b, euler_zyx, q_j, chi] from a pinocchio configuration and momentum;
+    stacks of them (K, nq) and (K, 6) give (K, nx)."""
+    q, h = np.asarray(q, dtype=float), np.asarray(h, dtype=float)
+    chi_column = np.full((*q.shape[:-1], 1), chi, dtype=float)
+    return np.concatenate([h, q[..., :3], euler_zyx_from_quaternion(q[..., 3:7]), q[..., 7:], chi_column], axis=-1)
 
 
 def configuration_from_state(x: np.ndarray, nj: int) -> tuple[np.ndarray, np.ndarray]:
-    """Pinocchio configuration (nq) and momentum (6) of a TO state."""
-    q = np.concatenate([x[6:9], quaternion_from_euler_zyx(x[9:12]), x[12:12 + nj]])
-    return q, np.array(x[0:6])
+    """Pinocchio configuration (nq) and momentum (6) of a TO state; of each row of a stack (K, nx)."""
+    x = np.asarray(x, dtype=float)
+    q = np.concatenate([x[..., 6:9], quaternion_from_euler_zyx(x[..., 9:12]), x[..., 12:12 + nj]], axis=-1)
+    return q, np.array(x[..., 0:6])
 
 
 def validate_transition(source: Mode, destination: Mode) -> None:
@@ -99,7 +108,7 @@ class TransitionSolver:
         self.projection = projection if projection is not None else ProjectionParameters()
         self.problem = problem if problem is not None else TransitionProblem(robot, params)
         self.solvers = NlpSolvers(self.problem, params)
-        self._bodies_cache: dict[tuple[str, int], list] = {}
+        self._bodies_cache: dict[str, list] = {}
         self._solved: OrderedDict[tuple, TransitionResult] = OrderedDict()  # last solution per edge, LRU
         layout = self.problem.layout
         nx, nu = layout.nx, layout.nu
@@ -130,11 +139,15 @@ class TransitionSolver:
         while len(self._solved) > self.params.warm_start_cache:
             self._solved.popitem(last=False)
 
-    def _bodies(self, grid: RebarGrid, landing_bar_id: int) -> list:
-        key = (grid.fingerprint(), landing_bar_id)
+    def _bodies(self, grid: RebarGrid, landing_bar_id: int) -> tuple[list, list]:
+        """``swing_foot_bodies`` of the grid (coal shapes built once per grid): every body but the
+        landing bar, and the landing bar."""
+        key = grid.fingerprint()
         if key not in self._bodies_cache:
-            self._bodies_cache[key] = swing_foot_bodies(grid, landing_bar_id)
-        return self._bodies_cache[key]
+            self._bodies_cache[key] = swing_foot_bodies(grid, None)
+        bodies = self._bodies_cache[key]
+        return ([body for body in bodies if body.bar_id != landing_bar_id],
+                [body for body in bodies if body.bar_id == landing_bar_id])
 
     def solve(self, grid: RebarGrid, source: Mode, destination: Mode, initial_state: np.ndarray | None = None,
               seed: int = 0, solver: str | None = None, warm_start: TransitionResult | None = None) -> TransitionResult:
@@ -207,26 +220,28 @@ class TransitionSolver:
         """One projection + NLP solve within ``budget`` iterations."""
         robot, p, problem = self.robot, self.params, self.problem
         rng = np.random.default_rng(seed)
+        bodies, landing_bar = self._bodies(grid, geometry.landing_bar_id)
+        en_route = bodies + landing_bar  # the swing must not pass through its own bar before it touches down
+        radius = robot.config.foot_radius_m
+        landing = LandingClearance(bodies, radius, p.landing_clearance_m, p.landing_search_step_m)
         desired = desired_trajectory(robot, grid, geometry, q0, p.knots, p.dt_s, p.swing_apex_height_m, rng,
-                                     self.projection, balance=p.balance_com)
+                                     self.projection, balance=p.balance_com, landing=landing)
         if not desired.success:
             return desired, None, 0, [], -1
         h0 = initial_state[robot.nq:robot.nq + 6] if initial_state is not None else np.zeros(6)
         x0 = state_from_configuration(desired.initial_configuration, h0, desired.landing_coparameter)
-        xdes = np.array([state_from_configuration(q, h, desired.landing_coparameter)
-                         for q, h in zip(desired.configurations, desired.momenta, strict=True)])
+        xdes = state_from_configuration(desired.configurations, desired.momenta, desired.landing_coparameter)
         xdes[0] = x0
         w0 = self._initial_guess(xdes, geometry, warm_start)
         bounds = self._bounds(x0, geometry)
         legs = list(robot.legs)
         stance_ids = [legs.index(leg) for leg in geometry.stance_legs]
         swing_id = legs.index(geometry.swing_leg)
-        bodies = self._bodies(grid, geometry.landing_bar_id)
-        radius = robot.config.foot_radius_m
         path = desired.swing_path
         iterations, outcome = 0, None
         for _ in range(max(1, p.clearance_rounds)):
-            planes = clearance_planes(path, radius, bodies, p.clearance_slots, p.clearance_activation_m)
+            planes = clearance_planes(path, radius, en_route, p.clearance_slots, p.clearance_activation_m)
+            planes[-1] = clearance_planes(path[-1:], radius, bodies, p.clearance_slots, p.clearance_activation_m)[0]
             pv = problem.parameter_vector(xdes, planes, stance_ids, swing_id, geometry.stance_targets,
                                           geometry.landing_start, geometry.landing_end, self.weights)
             outcome = self.solvers.solve(method, w0, pv, bounds, budget - iterations, previous=outcome)
@@ -234,8 +249,9 @@ class TransitionSolver:
             if not outcome.converged or iterations >= budget:
                 break
             xs, _ = problem.unpack(outcome.w)
-            path = np.array([robot.foot_positions(configuration_from_state(x, robot.nj)[0])[swing_id] for x in xs])
-            if min(min_clearance(c, radius, bodies)[0] for c in path) >= -CLEARANCE_TOL_M:
+            path = np.array([robot.foot_positions(q)[swing_id] for q in configuration_from_state(xs, robot.nj)[0]])
+            if path_is_clear(path[:-1], radius, en_route, CLEARANCE_TOL_M) \
+                    and path_is_clear(path[-1:], radius, bodies, CLEARANCE_TOL_M):
                 break
             w0 = outcome.w  # a body outside the linearised slots came close: re-linearise here
         return desired, outcome, iterations, stance_ids, swing_id
@@ -265,15 +281,15 @@ class TransitionSolver:
         robot, p = self.robot, self.params
         mass = self.problem.sym.mass_kg
         foot_drop = np.array([0.0, 0.0, robot.config.foot_radius_m])
-        forces = np.zeros((len(xdes) - 1, len(stance), 3))
-        for k in range(len(xdes) - 1):
-            q = configuration_from_state(xdes[k], robot.nj)[0]
+        qs = configuration_from_state(xdes[:-1], robot.nj)[0]
+        A = np.zeros((len(qs), 6, 3 * len(stance)))
+        A[:, :3] = np.hstack([np.eye(3)] * len(stance))
+        for k, q in enumerate(qs):
             arms = robot.foot_positions(q)[stance] - foot_drop - robot.com(q)
-            rate = (xdes[k + 1, :6] - xdes[k, :6]) / p.dt_s
-            rate[2] += mass * p.gravity_mps2
-            A = np.vstack([np.hstack([np.eye(3)] * len(stance)), np.hstack([pin.skew(a) for a in arms])])
-            forces[k] = np.linalg.lstsq(A, rate, rcond=None)[0].reshape(len(stance), 3)
-        return forces
+            A[k, 3:] = np.hstack([pin.skew(a) for a in arms])
+        rate = np.diff(xdes[:, :6], axis=0) / p.dt_s
+        rate[:, 2] += mass * p.gravity_mps2
+        return (np.linalg.pinv(A) @ rate[..., None]).reshape(len(qs), len(stance), 3)
 
     def _bounds(self, x0: np.ndarray, geometry) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         problem, layout, robot = self.problem, self.problem.layout, self.robot
@@ -321,8 +337,7 @@ class TransitionSolver:
         robot, problem, layout = self.robot, self.problem, self.problem.layout
         xs, us = problem.unpack(w)
         N = problem.N
-        qs, hs = zip(*(configuration_from_state(x, robot.nj) for x in xs), strict=True)
-        qs, hs = np.array(qs), np.array(hs)
+        qs, hs = configuration_from_state(xs, robot.nj)
         forces = np.zeros((N + 1, 4, 3))
         forces[:N] = us[:, layout.forces].reshape(N, 4, 3)
         forces[N] = forces[N - 1]

@@ -125,14 +125,24 @@ class SymbolicRobot:
 
 
 def euler_zyx_from_quaternion(quat_xyzw: np.ndarray) -> np.ndarray:
-    """ZYX Euler angles ``[yaw, pitch, roll]`` (rad) of a unit quaternion ``[x, y, z, w]``."""
-    from scipy.spatial.transform import Rotation
+    """ZYX Euler angles ``[yaw, pitch, roll]`` (rad) of unit quaternions ``[x, y, z, w]`` (..., 4).
 
-    return Rotation.from_quat(np.asarray(quat_xyzw, dtype=float)).as_euler("ZYX")
+    Closed form (scipy's Rotation costs about 100 us a call, and the TO converts every knot);
+    pitch is clipped to [-pi/2, pi/2] at the gimbal lock.
+    """
+    q = np.asarray(quat_xyzw, dtype=float)
+    x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    yaw = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    pitch = np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0))
+    roll = np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    return np.stack([yaw, pitch, roll], axis=-1)
 
 
 def quaternion_from_euler_zyx(euler_zyx: np.ndarray) -> np.ndarray:
-    """Unit quaternion ``[x, y, z, w]`` of ZYX Euler angles ``[yaw, pitch, roll]`` (rad)."""
-    from scipy.spatial.transform import Rotation
-
-    return Rotation.from_euler("ZYX", np.asarray(euler_zyx, dtype=float)).as_quat()
+    """Unit quaternions ``[x, y, z, w]`` (..., 4) of ZYX Euler angles ``[yaw, pitch, roll]`` (rad):
+    ``q = q_z(yaw) q_y(pitch) q_x(roll)``."""
+    half = 0.5 * np.asarray(euler_zyx, dtype=float)
+    c, s = np.cos(half), np.sin(half)
+    cy, cp, cr, sy, sp, sr = c[..., 0], c[..., 1], c[..., 2], s[..., 0], s[..., 1], s[..., 2]
+    return np.stack([sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
+                     cr * cp * sy - sr * sp * cy, cr * cp * cy + sr * sp * sy], axis=-1)

@@ -237,6 +237,52 @@ class TransitionProblem:
         return cs.Function("to_exact_hessian", [self.w_symbol, self.p_symbol, lam_f, lam_g],
                            [cs.triu(H) if upper_triangular else H], ["x", "p", "lam_f", "lam_g"], [name])
 
+    def constraint_jacobian(self) -> cs.Function:
+        """g and its Jacobian, assembled from the compiled per-stage Jacobians (ipopt's ``jac_g``).
+
+        casadi's own ``jacobian(g, w)`` seeds the mapped stage functions with many directions
+        and costs about three times the stage Jacobians themselves. Stage k's rows (its
+        dynamics, friction, then knot k's stance and clearance) touch only ``[x_k, u_k, x_k+1]``.
+        """
+        L, N, M = self.layout, self.N, self.M
+        nx, nu = L.nx, L.nu
+        w_split = cs.vertsplit(self.w_symbol, [k * (nx + nu) for k in range(N)] + [N * (nx + nu), self.n_w])
+        X = [w[:nx] for w in w_split]
+        Xs, Us = cs.horzcat(*X[:N]), cs.horzcat(*[w[nx:] for w in w_split[:N]])
+        xdes_size, planes_size, _ = self.p_sizes
+        planes = cs.reshape(self.p_symbol[xdes_size:xdes_size + planes_size], 4 * M, N + 1)[:, 1:]
+        gp = self._gp_symbol
+        x_next, friction = self.stage_fn.map(N, "serial")(Xs, Us, gp)
+        stance, clearance = self.knot_fn.map(N, "serial")(cs.horzcat(*X[1:]), planes, gp)
+        stage = self.stage_fn.jacobian().map(N, "serial")(
+            x=Xs, u=Us, gp=gp, out_x_next=x_next, out_friction=friction)
+        knot = self.knot_fn.jacobian().map(N, "serial")(
+            x=cs.horzcat(*X[1:]), planes=planes, gp=gp, out_stance=stance, out_clearance=clearance)
+        landing = self.terminal_fn(X[N], gp)
+        landing_x = self.terminal_fn.jacobian()(x=X[N], gp=gp, out_landing=landing)["jac_landing_x"]
+
+        def blocks(matrix: cs.MX, width: int) -> list[cs.MX]:
+            return cs.horzsplit(matrix, width)
+
+        dyn_x, dyn_u = blocks(stage["jac_x_next_x"], nx), blocks(stage["jac_x_next_u"], nu)
+        fric_x, fric_u = blocks(stage["jac_friction_x"], nx), blocks(stage["jac_friction_u"], nu)
+        stance_x, clear_x = blocks(knot["jac_stance_x"], nx), blocks(knot["jac_clearance_x"], nx)
+        identity = cs.MX(cs.DM.eye(nx))
+        rows, values = [], []
+        for k in range(N):  # the constraint order of _build_nlp
+            band = [cs.horzcat(-dyn_x[k], -dyn_u[k], identity), cs.horzcat(fric_x[k], fric_u[k], cs.MX(12, nx))]
+            if k > 0:
+                band += [cs.horzcat(stance_x[k - 1], cs.MX(9, nu + nx)), cs.horzcat(clear_x[k - 1], cs.MX(M, nu + nx))]
+            band = cs.vertcat(*band)
+            left, right = k * (nx + nu), self.n_w - (k + 1) * (nx + nu) - nx
+            rows.append(cs.horzcat(cs.MX(band.shape[0], left), band, cs.MX(band.shape[0], right)))
+            values += [X[k + 1] - x_next[:, k], friction[:, k]] + ([stance[:, k - 1], clearance[:, k - 1]] if k else [])
+        last = cs.vertcat(stance_x[N - 1], clear_x[N - 1], landing_x)
+        rows.append(cs.horzcat(cs.MX(last.shape[0], N * (nx + nu)), last))
+        values += [stance[:, N - 1], clearance[:, N - 1], landing]
+        return cs.Function("to_constraint_jacobian", [self.w_symbol, self.p_symbol],
+                           [cs.vertcat(*values), cs.vertcat(*rows)], ["x", "p"], ["g", "jac_g_x"])
+
     def multiplier_rows(self) -> dict[str, np.ndarray]:
         """Rows of g by kind, (blocks, size): dynamics per stage, stance and clearance per knot 1..N, landing."""
         rows: dict[str, list[np.ndarray]] = {}
