@@ -31,12 +31,12 @@ def _state_from_reference(ref: Reference, t: float) -> CentroidalState:
                            angular_velocity=s.base_angular_velocity, com_velocity=s.com_velocity)
 
 
-def _check_pyramids(forces: np.ndarray, contact: np.ndarray, mu: float, fmin: float) -> None:
+def _check_cones(forces: np.ndarray, contact: np.ndarray, mu: float, fmin: float) -> None:
     for leg in range(4):
         f = forces[leg]
         if contact[leg]:
             assert f[2] >= fmin - 1e-4
-            assert abs(f[0]) <= mu * f[2] + 1e-4 and abs(f[1]) <= mu * f[2] + 1e-4
+            assert np.linalg.norm(f[:2]) <= mu * f[2] + 1e-4  # in the cone
         else:
             np.testing.assert_allclose(f, 0.0, atol=1e-9)
 
@@ -49,7 +49,7 @@ def test_standing_forces_carry_the_weight(setup):
     assert solution.status == "PROXQP_SOLVED"
     assert solution.forces[:, 2].sum() == pytest.approx(robot.mass_kg * GRAVITY_M_S2, rel=0.03)
     for k in range(params.horizon_steps):
-        _check_pyramids(solution.force_plan[k], np.ones(4, dtype=bool), params.friction, params.min_normal_force_n)
+        _check_cones(solution.force_plan[k], np.ones(4, dtype=bool), params.friction, params.min_normal_force_n)
     # Started on the reference, the predicted CoM stays on it.
     np.testing.assert_allclose(solution.predicted_states[:, 3:6], np.tile(stand.sample(0.2).com, (10, 1)), atol=2e-3)
 
@@ -63,7 +63,7 @@ def test_swing_foot_carries_no_force_over_the_horizon(setup):
     solution = mpc.solve(_state_from_reference(crawl, t0), crawl, t0)
     for k in range(params.horizon_steps):
         contact = crawl.contact_at(t0 + k * params.step_dt_s)
-        _check_pyramids(solution.force_plan[k], contact, params.friction, params.min_normal_force_n)
+        _check_cones(solution.force_plan[k], contact, params.friction, params.min_normal_force_n)
     assert not crawl.contact_at(t0 + (params.horizon_steps - 1) * params.step_dt_s).all()
 
 

@@ -12,12 +12,13 @@
     stand_up_s: 1.0
     fallback_kp: 20.0
     fallback_kd: 1.0
-    max_reference_friction: 0.3   # MPC/WBC pyramids widen to the reference's friction use + headroom, up to this
-    reference_friction_headroom: 0.05
+    max_reference_friction: 0.5   # MPC/WBC friction cones widen to the reference's use + headroom, up to this
+    reference_friction_headroom: 0.0
     mpc:
       horizon_steps: 10
       step_dt_s: 0.02
-      friction: 0.3
+      friction: 0.4                 # cone of the friction polygon (friction_sides) inscribed in it
+      friction_sides: 8
       min_normal_force_n: 1.0
       max_normal_force_n: 150.0
       weight_orientation: [50.0, 50.0, 20.0]
@@ -28,17 +29,18 @@
       max_iterations: 100
       eps_abs: 1.0e-06
     wbc:
-      friction: 0.3
+      friction: 0.4
+      friction_sides: 8
       min_normal_force_n: 0.0
       max_normal_force_n: 200.0
       kp_base_position: 400.0
       kd_base_position: 40.0
       kp_base_orientation: 400.0
       kd_base_orientation: 40.0
-      kp_swing: 900.0
-      kd_swing: 60.0
-      kp_stance: 100.0
-      kd_stance: 20.0
+      kp_swing: 2500.0
+      kd_swing: 100.0
+      kp_stance: 900.0
+      kd_stance: 60.0
       stance_pull_limit_m: 0.01
       kp_posture: 100.0
       kd_posture: 20.0
@@ -47,6 +49,7 @@
       weight_force: 0.001
       weight_posture: 0.001
       weight_regularisation: 1.0e-06
+      weight_contact_slack: 10000.0 # on the stance feet's acceleration rows: nearly hard, never infeasible
       joint_kp_stance: 0.0
       joint_kd_stance: 1.0
       joint_kp_swing: 10.0

@@ -10,8 +10,12 @@
     control_period_s: 0.002
     friction: 0.6
     torsional_friction_m: 0.005
-    rolling_friction_m: 0.02      # only with foot_condim 6
-    foot_condim: 4                # sliding + torsional friction: the foot sphere rolls freely, as a rigid ball
+    rolling_friction_m: 0.02      # rolling resistance length, only with foot_condim 6
+    foot_condim: 6                # sliding + torsional + rolling friction
+    foot_joint: ball              # ball: the sphere turns on a damped joint at its centre, the contact holds
+                                  # while the calf turns; fixed: the URDF's rigid sphere, it rolls with the calf
+    foot_joint_damping_n_m_s_rad: 0.01
+    foot_joint_armature_kg_m2: 1.0e-05
     contact_time_constant_s: 0.004
     contact_dmin: 0.9
     contact_dmax: 0.95

@@ -14,6 +14,7 @@ import numpy as np
 import pinocchio as pin
 
 from rebar_planner.core.control.estimator import EstimatorParameters, StateEstimator
+from rebar_planner.core.control.friction import friction_demand
 from rebar_planner.core.control.mpc import CentroidalMpc, CentroidalState, MpcParameters, MpcSolution
 from rebar_planner.core.control.reference import CrawlParameters, Reference, stand_reference_from_state
 from rebar_planner.core.control.threads import limit_blas_threads
@@ -40,12 +41,11 @@ class ControllerParameters:
     stand_up_s: float = 1.0
     fallback_kp: float = 20.0  # N m/rad: joint PD to the reference while the WBC QP is infeasible
     fallback_kd: float = 1.0  # N m s/rad
-    # The MPC's and WBC's friction pyramids widen to what the reference's own forces use plus a headroom, up
-    # to this (no higher than the sim's foot-bar 0.6: the normal tilts on a thin bar). At 0.3 (the default: no
-    # widening) the real case1 plan (TO pyramid 0.354) falls at 3 s; at 0.45 it tracks for 6 s, but the straight
-    # TO plan of test_execute_to_plan then lands one foot 6.2 mm off its bar through the nodes (limit 5 mm).
-    max_reference_friction: float = 0.3
-    reference_friction_headroom: float = 0.05  # added to the reference's use (at none the real plan drifted 6 cm)
+    # The MPC's and WBC's friction cones (core/control/friction.py) widen to what the reference's own forces
+    # use plus a headroom, up to this. 0.5 is the TO's own cone: no plan force is out of reach, and the sim's
+    # foot-bar friction (0.6) keeps a margin for a contact normal tilted off a round bar's crest.
+    max_reference_friction: float = 0.5
+    reference_friction_headroom: float = 0.0  # added to the reference's use
 
 
 @dataclass
@@ -175,13 +175,3 @@ class LocomotionController:
         rotation = pin.Quaternion(q[6], q[3], q[4], q[5]).normalized().matrix()
         return CentroidalState(rpy=pin.rpy.matrixToRpy(rotation), com=com, angular_velocity=rotation @ v[3:6],
                                com_velocity=data.vcom[0].copy())
-
-
-def friction_demand(forces: np.ndarray, min_normal_force_n: float = 1.0) -> float:
-    """Largest ``max(|f_x|, |f_y|) / f_z`` of (K, 4, 3) forces (N) pressing at least ``min_normal_force_n``."""
-    forces = np.asarray(forces, dtype=float)
-    fz = forces[..., 2]
-    loaded = fz >= min_normal_force_n
-    if not np.any(loaded):
-        return 0.0
-    return float((np.abs(forces[..., :2]).max(axis=-1)[loaded] / fz[loaded]).max())

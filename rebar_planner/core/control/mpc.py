@@ -2,9 +2,10 @@
 
 A single-rigid-body model linearised about the reference yaw: state
 ``x = [rpy, com, omega, com_velocity, g]`` (13), input the four feet's contact forces (12,
-world frame). Swing feet carry zero force, stance feet stay in linearised friction pyramids
-(``|f_x|, |f_y| <= mu f_z``, ``f_min <= f_z <= f_max``). The horizon is condensed into a dense
-QP over the forces and solved with proxsuite, warm-started from the previous solve.
+world frame). Swing feet carry zero force, stance feet stay in the friction polygon inscribed in
+the cone ``|f_t| <= mu f_z`` (core/control/friction.py) with ``f_min <= f_z <= f_max``. The
+horizon is condensed into a dense QP over the forces and solved with proxsuite, warm-started
+from the previous solve.
 """
 
 from __future__ import annotations
@@ -14,6 +15,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import proxsuite
 
+from rebar_planner.core.control.friction import friction_bounds, friction_polygon
+from rebar_planner.core.control.qp import cold_solve
 from rebar_planner.core.control.reference import GRAVITY_M_S2, Reference
 
 NX = 13  # rpy, com, omega, com velocity, gravity
@@ -26,7 +29,8 @@ class MpcParameters:
 
     horizon_steps: int = 10
     step_dt_s: float = 0.02
-    friction: float = 0.3  # as the WBC's: a margin below the foot-bar friction (0.6); widened per reference
+    friction: float = 0.4  # cone, as the WBC's: a margin below the foot-bar friction (0.6); widened per reference
+    friction_sides: int = 8  # of the polygon inscribed in the cone
     min_normal_force_n: float = 1.0
     max_normal_force_n: float = 150.0
     weight_orientation: tuple[float, float, float] = (50.0, 50.0, 20.0)
@@ -86,19 +90,19 @@ class CentroidalMpc:
         self.set_friction(self.p.friction)
 
     def set_friction(self, mu: float) -> None:
-        """Use friction pyramids ``|f_x|, |f_y| <= mu f_z`` from the next solve on (a new, cold QP)."""
+        """Use the friction polygon of the cone ``|f_t| <= mu f_z`` from the next solve on (a new, cold QP)."""
         if not mu > 0.0:
             raise ValueError(f"MPC friction must be positive, got {mu}")
         self.friction = float(mu)
-        self._pyramid = np.array([[1.0, 0.0, -mu], [1.0, 0.0, mu], [0.0, 1.0, -mu], [0.0, 1.0, mu], [0.0, 0.0, 1.0]])
-        self._pyramids: dict[int, np.ndarray] = {}
+        self._polygon = friction_polygon(mu, self.p.friction_sides)
+        self._polygons: dict[int, np.ndarray] = {}
         self._qp = None
 
     def _qp_for(self, structure: tuple[bool, ...]) -> proxsuite.proxqp.dense.QP:
         """The QP for this contact pattern over the horizon; a new pattern gets a new (cold) QP."""
         if self._qp is None or structure != self._structure:
             n = int(sum(structure))
-            self._qp = proxsuite.proxqp.dense.QP(n, 0, 5 * (n // 3))
+            self._qp = proxsuite.proxqp.dense.QP(n, 0, (self.p.friction_sides + 1) * (n // 3))
             self._qp.settings.eps_abs = self.p.eps_abs
             self._qp.settings.max_iter = self.p.max_iterations
             self._qp.settings.verbose = False
@@ -154,11 +158,11 @@ class CentroidalMpc:
         h = 0.5 * (h + h.T)
         g = qb.T @ (aqp @ x0 - x_ref) - p.weight_force * u_ref[free]
         n_feet = len(free) // 3
-        c = self._pyramids.get(n_feet)
+        c = self._polygons.get(n_feet)
         if c is None:
-            c = self._pyramids[n_feet] = np.kron(np.eye(n_feet), self._pyramid)
-        lower = np.tile([-np.inf, 0.0, -np.inf, 0.0, p.min_normal_force_n], n_feet)
-        upper = np.tile([0.0, np.inf, 0.0, np.inf, p.max_normal_force_n], n_feet)
+            c = self._polygons[n_feet] = np.kron(np.eye(n_feet), self._polygon)
+        lower, upper = (np.tile(b, n_feet) for b in friction_bounds(p.friction_sides, True, p.min_normal_force_n,
+                                                                     p.max_normal_force_n))
         qp = self._qp_for(tuple(stance))
         if qp.results.x.size == len(free) and self._warm:
             qp.update(H=h, g=g)
@@ -166,6 +170,8 @@ class CentroidalMpc:
             qp.init(h, g, None, None, c, lower, upper)
         self._warm = True
         qp.solve()
+        if qp.results.info.status != proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED:
+            cold_solve(qp, h, g, None, None, c, lower, upper)  # a warm start can fail where a cold one solves
         u = np.zeros(self.nu)
         u[free] = qp.results.x
         info = qp.results.info

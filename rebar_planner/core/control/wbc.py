@@ -1,14 +1,16 @@
 """Hierarchical QP whole-body controller (paper section VI-D, 500 Hz).
 
-Decision variables ``x = [qdd (nv), f (4 x 3)]``. Level 1 (hard constraints): floating-base
-rows of the dynamics ``M_b qdd + h_b = J_b^T f``, stance feet do not accelerate (but for a stiff
-pull back onto their foothold if they creep), swing feet carry no force, stance forces in
-friction pyramids, joint torques within the effort limits. Level 2 (weighted least squares,
-solved inside level 1's feasible set in the same proxsuite QP): the swing foot follows its
-reference arc (the end-effector constraint that matters on bars), the base follows its pose
-reference, the contact forces follow the MPC, a light posture task fills the null space.
-The torques ``tau = M_j qdd + h_j - J_j^T f``, plus the URDF's Coulomb joint friction in the direction
-of the commanded joint velocity (unmodelled, it made swing feet land ~3 mm behind their target), go out
+Decision variables ``x = [qdd (nv), f (4 x 3), s (4 x 3)]``. Level 1 (hard constraints):
+floating-base rows of the dynamics ``M_b qdd + h_b = J_b^T f``, swing feet carry no force, stance
+forces in friction polygons (core/control/friction.py), joint torques within the effort limits.
+Stance feet do not accelerate (but for a stiff pull back onto their foothold if they creep) up to
+a slack ``s`` weighted far above every task: nearly hard, yet the QP stays feasible when the torque
+limits and friction cannot hold every foot still. Level 2 (weighted least squares, solved inside
+level 1's feasible set in the same proxsuite QP): the swing foot follows its reference arc (the
+end-effector constraint that matters on bars), the base follows its pose reference, the contact
+forces follow the MPC, a light posture task fills the null space. The torques
+``tau = M_j qdd + h_j - J_j^T f``, plus the URDF's Coulomb joint friction in the direction of the
+commanded joint velocity (unmodelled, it made swing feet land ~3 mm behind their target), go out
 with PD targets integrated from ``qdd``. The stance pull never lifts a foot off its support.
 Dynamics from pinocchio (crba/nle, frame Jacobians, classical frame accelerations).
 """
@@ -21,6 +23,8 @@ import numpy as np
 import pinocchio as pin
 import proxsuite
 
+from rebar_planner.core.control.friction import friction_bounds, friction_polygon
+from rebar_planner.core.control.qp import cold_solve
 from rebar_planner.core.control.reference import ReferenceSample
 from rebar_planner.core.robot import RobotModel
 from rebar_planner.core.sim.simulator import JointCommand
@@ -48,21 +52,24 @@ class WbcParameters:
     """Gains, task weights and limits of the whole-body QP."""
 
     control_period_s: float = 0.002
-    # Below the foot-bar friction of the sim (0.6): a foot sphere rolls across a thin bar as its calf turns, and
-    # the contact normal tilts with it (by ~13 degrees 6 mm off the axis), so the vertical pyramid needs a
-    # margin. A TO plan uses up to 0.354 (mu 0.5 inscribed): the controller can widen this per reference
-    # (ControllerParameters.max_reference_friction; set_friction).
-    friction: float = 0.3
+    # Cone of the inscribed friction polygon, below the foot-bar friction of the sim (0.6): a foot sphere rolls
+    # across a thin bar as its calf turns, and the contact normal tilts with it (by ~13 degrees 6 mm off the
+    # axis), so the vertical cone needs a margin. A TO plan uses up to its own mu (0.5): the controller widens
+    # this per reference (ControllerParameters.max_reference_friction; set_friction).
+    friction: float = 0.4
+    friction_sides: int = 8  # of the polygon inscribed in the cone
     min_normal_force_n: float = 0.0
     max_normal_force_n: float = 200.0
     kp_base_position: float = 400.0  # 1/s^2
     kd_base_position: float = 40.0  # 1/s
     kp_base_orientation: float = 400.0
     kd_base_orientation: float = 40.0
-    kp_swing: float = 900.0
-    kd_swing: float = 60.0
-    kp_stance: float = 100.0  # 1/s^2: a stance foot that creeps is pulled back to its foothold
-    kd_stance: float = 20.0
+    # Stiff: on bars a swing foot that sags a few mm behind its arc hits the landing bar's flank (at 900 it sagged
+    # 6-9 mm in a fast descent), and a stance foot that floats or creeps must go back onto its foothold at once.
+    kp_swing: float = 2500.0
+    kd_swing: float = 100.0
+    kp_stance: float = 900.0  # 1/s^2: a stance foot that creeps is pulled back to its foothold
+    kd_stance: float = 60.0
     stance_pull_limit_m: float = 0.01  # the pull acts on at most this much error: a misplaced foot is not dragged
     kp_posture: float = 100.0
     kd_posture: float = 20.0
@@ -71,6 +78,9 @@ class WbcParameters:
     weight_force: float = 1e-3  # per N^2, against the MPC forces
     weight_posture: float = 1e-3
     weight_regularisation: float = 1e-6
+    # Per (m/s^2)^2 on the stance feet's acceleration rows: a slack there keeps the QP feasible when torque
+    # limits and friction cannot hold every foot still (as hard rows it went infeasible for 10-25 % of a plan).
+    weight_contact_slack: float = 1e4
     joint_kp_stance: float = 0.0  # N m/rad, PD around the integrated WBC targets
     joint_kd_stance: float = 1.0  # N m s/rad
     joint_kp_swing: float = 10.0
@@ -107,9 +117,12 @@ class WholeBodyController:
             raise ValueError(f"WBC base frame {self.p.base_frame!r} is not in the robot model")
         self.base_frame_id = self.model.getFrameId(self.p.base_frame)
         self.nv, self.nj = robot.nv, robot.nj
-        self.nx = self.nv + 12
+        self.forces = slice(self.nv, self.nv + 12)
+        self.slack = slice(self.nv + 12, self.nv + 24)  # of the stance feet's acceleration rows
+        self.nx = self.nv + 24
         self.n_eq = 6 + 12
-        self.n_in = 20 + self.nj
+        self.n_friction = 4 * (self.p.friction_sides + 1)
+        self.n_in = self.n_friction + self.nj
         self.qp = proxsuite.proxqp.dense.QP(self.nx, self.n_eq, self.n_in)
         self.qp.settings.eps_abs = self.p.eps_abs
         self.qp.settings.max_iter = self.p.max_iterations
@@ -121,12 +134,11 @@ class WholeBodyController:
         self.joint_friction_n_m = self.p.joint_friction_compensation * np.asarray(self.model.friction[6:], dtype=float)
 
     def set_friction(self, mu: float) -> None:
-        """Use friction pyramids ``|f_x|, |f_y| <= mu f_z`` from the next solve on."""
+        """Keep stance forces in the polygon inscribed in the cone ``|f_t| <= mu f_z`` from the next solve on."""
         if not mu > 0.0:
             raise ValueError(f"WBC friction must be positive, got {mu}")
         self.friction = float(mu)
-        row = np.array([[1.0, 0.0, -mu], [1.0, 0.0, mu], [0.0, 1.0, -mu], [0.0, 1.0, mu], [0.0, 0.0, 1.0]])
-        self.friction_rows = np.kron(np.eye(4), row)
+        self.friction_rows = np.kron(np.eye(4), friction_polygon(mu, self.p.friction_sides))
 
     def _leg_of_joint(self) -> np.ndarray:
         """(nj,) index of the leg each actuated joint moves (from the kinematic tree, not from its order)."""
@@ -175,12 +187,13 @@ class WholeBodyController:
         a_eq = np.zeros((self.n_eq, self.nx))
         b_eq = np.zeros(self.n_eq)
         a_eq[0:6, :nv] = mass[0:6]
-        a_eq[0:6, nv:] = -jc[:, 0:6].T
+        a_eq[0:6, self.forces] = -jc[:, 0:6].T
         b_eq[0:6] = -nle[0:6]
         for leg in range(4):
             rows = slice(6 + 3 * leg, 9 + 3 * leg)
             if contact[leg]:
                 a_eq[rows, :nv] = jcontact[leg]
+                a_eq[rows, nv + 12 + 3 * leg:nv + 15 + 3 * leg] = -np.eye(3)
                 creep = np.clip(ref.foot_positions[leg] - x_feet[leg], -p.stance_pull_limit_m, p.stance_pull_limit_m)
                 creep[2] = min(creep[2], 0.0)  # never pull a stance foot up off its support, only back onto it
                 pull = p.kp_stance * creep - p.kd_stance * (jcontact[leg] @ v)
@@ -190,19 +203,20 @@ class WholeBodyController:
         c_in = np.zeros((self.n_in, self.nx))
         lower = np.full(self.n_in, -np.inf)
         upper = np.full(self.n_in, np.inf)
-        c_in[0:20, nv:] = self.friction_rows
+        nf, rows_per_foot = self.n_friction, p.friction_sides + 1
+        c_in[0:nf, self.forces] = self.friction_rows
         for leg in range(4):
-            i = 5 * leg
-            if contact[leg]:
-                lower[i:i + 5] = [-np.inf, 0.0, -np.inf, 0.0, p.min_normal_force_n]
-                upper[i:i + 5] = [0.0, np.inf, 0.0, np.inf, p.max_normal_force_n]
+            i = rows_per_foot * leg
+            lower[i:i + rows_per_foot], upper[i:i + rows_per_foot] = friction_bounds(
+                p.friction_sides, bool(contact[leg]), p.min_normal_force_n, p.max_normal_force_n)
         tau_limit = self.robot.effort_limits
-        c_in[20:, :nv] = mass[6:]
-        c_in[20:, nv:] = -jc[:, 6:].T
-        lower[20:] = -tau_limit - nle[6:]
-        upper[20:] = tau_limit - nle[6:]
+        c_in[nf:, :nv] = mass[6:]
+        c_in[nf:, self.forces] = -jc[:, 6:].T
+        lower[nf:] = -tau_limit - nle[6:]
+        upper[nf:] = tau_limit - nle[6:]
         # ---- level 2: weighted tasks
         h = p.weight_regularisation * np.eye(self.nx)
+        h[self.slack, self.slack] += p.weight_contact_slack * np.eye(12)
         g = np.zeros(self.nx)
 
         def task(rows: np.ndarray, target: np.ndarray, weight: float) -> None:
@@ -230,7 +244,7 @@ class WholeBodyController:
         rows[:, :nv] = jb
         task(rows, np.concatenate([acc_lin, acc_ang]) - db, p.weight_base)
         rows = np.zeros((12, self.nx))
-        rows[:, nv:] = np.eye(12)
+        rows[:, self.forces] = np.eye(12)
         task(rows, np.where(np.repeat(contact, 3), np.asarray(mpc_forces, dtype=float).ravel(), 0.0), p.weight_force)
         qj, dqj = q[7:], v[6:]
         qdd_posture = p.kp_posture * (ref.joint_positions - qj) + p.kd_posture * (ref.joint_velocities - dqj)
@@ -243,9 +257,13 @@ class WholeBodyController:
         else:
             self.qp.update(H=h, g=g, A=a_eq, b=b_eq, C=c_in, l=lower, u=upper)
         self.qp.solve()
+        if self.qp.results.info.status != proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED:
+            # Warm-started from the last tick, proxsuite can call a feasible QP infeasible (10-25 % of the ticks
+            # of a case1 plan were); a cold start solves it.
+            cold_solve(self.qp, h, g, a_eq, b_eq, c_in, lower, upper)
         x = np.asarray(self.qp.results.x, dtype=float)
         status = str(self.qp.results.info.status).split(".")[-1]
-        qdd, forces = x[:nv], x[nv:]
+        qdd, forces = x[:nv], x[self.forces]
         tau = np.clip(mass[6:] @ qdd + nle[6:] - jc[:, 6:].T @ forces, -tau_limit, tau_limit)
         dt = p.control_period_s
         velocity = dqj + qdd[6:] * dt

@@ -35,7 +35,13 @@ class SimParameters:
     friction: float = 0.6  # foot-bar Coulomb friction coefficient mu
     torsional_friction_m: float = 0.005  # MuJoCo torsional friction length (rubber foot patch)
     rolling_friction_m: float = 0.02  # rolling resistance length (m), used only with foot_condim 6
-    foot_condim: int = 4  # MuJoCo contact dimensionality of the foot spheres: 3 sliding, 4 + torsional, 6 + rolling
+    foot_condim: int = 6  # MuJoCo contact dimensionality of the foot spheres: 3 sliding, 4 + torsional, 6 + rolling
+    # How a foot sphere hangs on its calf: "ball" (a damped ball joint at its centre, so with rolling friction the
+    # contact holds while the calf turns) or "fixed" (the URDF's rigid sphere: it rolls with the calf, its centre
+    # moving by radius x rotation, 7-18 mm across a cross bar over one stance of a case1 plan).
+    foot_joint: str = "ball"
+    foot_joint_damping_n_m_s_rad: float = 0.01
+    foot_joint_armature_kg_m2: float = 1e-5  # keeps the light sphere's own rotation numerically stable
     contact_time_constant_s: float = 0.004  # MuJoCo solref time constant: stiffer than the 0.02 s default
     # MuJoCo solimp of the foot contacts: impedance from contact_dmin to contact_dmax over contact_width_m of
     # penetration. Near 1 the contact is hard: a loaded foot sinks less into a thin bar.
@@ -67,6 +73,11 @@ class SimParameters:
         if not (0.0 < self.contact_dmin <= self.contact_dmax < 1.0) or self.contact_width_m <= 0.0:
             raise ValueError(f"contact impedance needs 0 < dmin <= dmax < 1 and width > 0, got {self.contact_dmin}, "
                              f"{self.contact_dmax}, {self.contact_width_m}")
+        if self.foot_joint not in ("ball", "fixed"):
+            raise ValueError(f"foot_joint must be 'ball' or 'fixed', got {self.foot_joint!r}")
+        if self.foot_joint_damping_n_m_s_rad < 0.0 or self.foot_joint_armature_kg_m2 < 0.0:
+            raise ValueError(f"foot joint damping and armature must be >= 0, got {self.foot_joint_damping_n_m_s_rad}, "
+                             f"{self.foot_joint_armature_kg_m2}")
         if self.foot_condim not in (1, 3, 4, 6):
             raise ValueError(f"foot_condim must be 1, 3, 4 or 6 (MuJoCo condim), got {self.foot_condim}")
         if self.friction <= 0.0:

@@ -4,6 +4,9 @@ Each bar is a capsule of its real diameter on its real axis, each obstacle a box
 floor lies just below the lower bar layer. The robot comes from the same URDF the planner
 uses, sanitised on a copy (visuals dropped, non-positive-definite inertias repaired) so that
 MuJoCo accepts it. Only the foot spheres and the trunk collide, and only with the world.
+With ``foot_joint: ball`` each foot sphere sits on a damped ball joint at its centre and resists
+rolling (MuJoCo condim 6): a pad whose contact holds while the calf turns over it. The URDF's
+rigid sphere (``fixed``) rolls instead, its centre moving by radius x calf rotation.
 """
 
 from __future__ import annotations
@@ -83,6 +86,11 @@ def build_world(robot: RobotModel, grid: RebarGrid, params: SimParameters) -> tu
     imu_site = root.add_site(name="imu", pos=[0.0, 0.0, 0.0])
     del imu_site
     foot_bodies = {robot.config.foot_frames[leg] for leg in robot.legs}
+    if params.foot_joint == "ball":
+        for name in sorted(foot_bodies):  # the sphere turns on its centre: the calf turns, the contact holds
+            spec.body(name).add_joint(name=f"{name}_pad", type=mujoco.mjtJoint.mjJNT_BALL,
+                                      damping=params.foot_joint_damping_n_m_s_rad,
+                                      armature=params.foot_joint_armature_kg_m2)
     for geom in spec.geoms:
         if geom.parent.name in foot_bodies:
             geom.contype, geom.conaffinity = ROBOT_COLLISION, 0

@@ -35,6 +35,11 @@ class TOParameters:
     clearance_activation_m: float = 0.15  # objects farther than this from the swing foot are skipped
     clearance_rounds: int = 2  # re-linearisations of the clearance constraints
     landing_clearance_m: float = 0.003  # touch-down keeps this gap to other bars and obstacles (next lift-off)
+    # Between its first and last swing_clearance_knots knots the swing foot keeps this gap to every bar and
+    # obstacle, its landing bar included: at 0 the plans grazed the landing bar's flank, and a few mm of
+    # tracking error hit it.
+    swing_clearance_m: float = 0.005
+    swing_clearance_knots: int = 3
     landing_search_step_m: float = 0.005  # x_des moves a blocked landing to a free bar point found at this spacing
     cost_max: float = 1.0e4  # J_max: a larger optimal cost is reported COST_ABOVE_MAX
     solver: str = "ipopt"  # sqp | ipopt | fatrop
@@ -60,6 +65,9 @@ class TOParameters:
             raise ValueError(f"hessian {self.hessian!r} is not 'exact' or 'gauss-newton'")
         if self.knots < 2 or not self.horizon_s > 0.0:
             raise ValueError(f"bad horizon: knots {self.knots}, horizon_s {self.horizon_s}")
+        if self.swing_clearance_m < 0.0 or self.swing_clearance_knots < 1:
+            raise ValueError(f"swing clearance needs a gap >= 0 m and >= 1 knot, got {self.swing_clearance_m}, "
+                             f"{self.swing_clearance_knots}")
         if self.clearance_slots < 1:
             raise ValueError(f"clearance_slots must be >= 1, got {self.clearance_slots}")
 

@@ -296,11 +296,19 @@ class TransitionProblem:
 
     def constraint_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Bounds on g: equalities (dynamics, stance, landing) and ``>= 0`` (friction, clearance);
-        at touch-down the swing foot keeps ``landing_clearance_m`` from everything but its bar."""
+        at touch-down the swing foot keeps ``landing_clearance_m`` from everything but its bar, and
+        ``swing_clearance_m`` from everything while it is ``swing_clearance_knots`` from both ends."""
+        p = self.params
         lbg, ubg = [], []
-        last_clearance = max(i for i, (kind, _) in enumerate(self.g_kinds) if kind == "clearance")
-        for i, (kind, size) in enumerate(self.g_kinds):
-            lower = self.params.landing_clearance_m if i == last_clearance else 0.0
+        knot = 0  # clearance rows come knot by knot, 1 .. N
+        for kind, size in self.g_kinds:
+            lower = 0.0
+            if kind == "clearance":
+                knot += 1
+                if knot == self.N:
+                    lower = p.landing_clearance_m
+                elif p.swing_clearance_knots <= knot <= self.N - p.swing_clearance_knots:
+                    lower = p.swing_clearance_m
             lbg.append(np.full(size, lower))
             ubg.append(np.zeros(size) if kind in ("dynamics", "stance", "landing") else np.full(size, np.inf))
         return np.concatenate(lbg), np.concatenate(ubg)
