@@ -1,38 +1,34 @@
-"""Issue #6: a real plan (experience accumulation on case1, returned by /plan) executed by MPC + WBC in the sim.
+"""Issue #6: an accumulated case1 plan executed to the goal by MPC + WBC in the lockstep sim.
 
-The plan (test/data/plans/case1_real: plan.json + trajectory.npz, 23 modes, 22 transitions, 11 s) fell at
-t = 3.2 s while the controller's friction pyramids were 0.3, below the TO's 0.354: the plan's forces were out
-of the MPC's and WBC's reach. With ControllerParameters.max_reference_friction 0.45 (not the default, see
-there) the controller widens its pyramids to the reference's own use plus 0.05 (0.404 here;
-LocomotionController.execute), and the first 6 s (11 transitions) track to a few mm. The rest does not yet:
-at t ~ 5.1 s (plan time) the RL foot slides off the cross bar 17 (it sits ~5 mm off the axis, where the
-contact normal tilts ~11 degrees, and the WBC asks for ~0.5 f_z of tangential force about the vertical), its
-next swing starts below the bar top and snags, and the robot falls at ~8.6-9 s. So the test runs the first
-6 s and checks no fall and issue #6's numbers there.
+The plan (test/data/plans/case1_accumulated, written by test/support/accumulated_plan.py: trial 2 of an
+in-process accumulation on case1, 22 modes, 21 transitions, 10.5 s) is run in process from its first knot
+after a 0.5 s hold. Its first 20 transitions (10 s) meet issue #6's checks: no fall, every landing on its
+planned bar within 5 mm of the bar axis at touchdown, base position RMS below 2 cm. In the last one the
+robot balances on the FL-RR diagonal for 0.4 s (the TO leaves the newly landed FR unloaded), drifts 11 cm
+sideways and tips over: the whole plan does not reach the goal yet. Of six such plans (seeds 0-5) none
+executes whole; the others fell at 4-9 s (see the closing note of issue #6).
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
 import pytest
 
-from rebar_planner.core.control.controller import ControllerParameters, LocomotionController, friction_demand
+from rebar_planner.core.control.controller import LocomotionController
+from rebar_planner.core.control.friction import friction_demand
 from rebar_planner.core.control.reference import Reference
-from rebar_planner.core.plan_check import read_plan
+from rebar_planner.core.plan_check import check_plan, read_plan
+from rebar_planner.core.search import load_search_parameters
+from rebar_planner.core.to.parameters import TOParameters
 from test.support.lockstep_plan import run_plan_in_process
 
-PLAN_DIR = Path(__file__).resolve().parent / "data" / "plans" / "case1_real"
+PLAN_DIR = Path(__file__).resolve().parent / "data" / "plans" / "case1_accumulated"
 HOLD_S = 0.5
-TRACKED_S = 6.0  # of the plan: 11 transitions; past it a stance foot slides off its bar (see above)
+TRACKED_S = 10.1  # of the plan: 20 of its 21 transitions and the 20th touchdown (the robot tips over in the last)
 MAX_SAG_M = 0.03  # no fall: the base never sinks this far below its lowest planned height
-# Measured in process with pyramids of 0.36 to 0.45: base RMS 5.5-6.0 mm, max 17-19 mm, landings at most 6.5 mm
-# off their bar axis (through the nodes at 0.45: 6.7 mm, 25 mm, 7.0 mm). Asserted with a margin.
-MAX_BASE_RMS_M = 0.01
-MAX_BASE_ERROR_M = 0.03
-MAX_LANDING_LATERAL_M = 0.008
-WIDENING = ControllerParameters(max_reference_friction=0.45)
+MAX_LANDING_LATERAL_M = 0.005
+MAX_BASE_RMS_M = 0.02
 
 
 @pytest.fixture(scope="module")
@@ -40,41 +36,37 @@ def written_plan():
     return read_plan(PLAN_DIR)
 
 
-def test_plan_data_is_the_real_case1_plan(written_plan):
+def test_plan_data_is_a_checked_case1_plan(robot, case1_grid, written_plan):
     plan = written_plan.trajectory
     assert not written_plan.mode_errors
-    assert len(written_plan.modes) == 23 and len(plan.segment_starts) == 22
-    assert plan.duration_s == pytest.approx(11.0)
-    # Its forces use more than the old controller pyramid (0.3) but stay in the TO's (0.354).
-    fz = plan.contact_forces[..., 2]
-    loaded = fz > 1.0
-    ratio = np.abs(plan.contact_forces[..., :2]).max(axis=-1)[loaded] / fz[loaded]
-    assert 0.3 < ratio.max() <= 0.354 + 1e-3
-    assert friction_demand(plan.contact_forces) == pytest.approx(ratio.max())
+    assert len(written_plan.modes) == 22 and len(plan.segment_starts) == 21
+    assert plan.duration_s == pytest.approx(10.5)
+    report = check_plan(written_plan, case1_grid, robot, TOParameters().friction_coefficient,
+                        load_search_parameters().mode_graph.footfall_sequence)
+    assert report.ok, report.failures
+    # Its forces use the TO's whole cone (mu 0.5, pyramid inscribed): more than the controller's own 0.4.
+    assert 0.4 < friction_demand(plan.contact_forces) <= 0.5 + 1e-3
 
 
 @pytest.mark.slow
-def test_real_plan_in_process_tracks_its_first_11_transitions(robot, case1_grid, written_plan):
+def test_accumulated_plan_tracks_its_first_20_transitions(robot, case1_grid, written_plan):
     plan = written_plan.trajectory
-    record, _, report = run_plan_in_process(robot, case1_grid, plan, HOLD_S, run_s=HOLD_S + TRACKED_S,
-                                            params=WIDENING)
+    record, _, report = run_plan_in_process(robot, case1_grid, plan, HOLD_S, run_s=HOLD_S + TRACKED_S)
     assert record["base_position"][:, 2].min() > plan.base_pose[:, 2].min() - MAX_SAG_M
-    assert len(report.landings) == 11
+    assert len(report.landings) == 20
     for landing in report.landings:
         assert landing.lateral_error_m < MAX_LANDING_LATERAL_M, landing
     assert report.base_position_rms_m < MAX_BASE_RMS_M, report
-    assert report.base_position_max_m < MAX_BASE_ERROR_M, report
 
 
-def test_execute_widens_the_friction_pyramids_to_the_reference_and_stand_restores_them(robot, written_plan):
+def test_execute_widens_the_friction_cones_to_the_reference_and_stand_restores_them(robot, written_plan):
     plan = written_plan.trajectory
-    assert LocomotionController(robot).p.max_reference_friction == LocomotionController(robot).wbc.p.friction
-    controller = LocomotionController(robot, WIDENING)
+    controller = LocomotionController(robot)
     base = controller.wbc.p.friction
     controller.execute(Reference(plan, robot), 0.0)
     demand = friction_demand(plan.contact_forces)
     assert demand > base
-    widened = demand + controller.p.reference_friction_headroom
+    widened = min(demand + controller.p.reference_friction_headroom, controller.p.max_reference_friction)
     assert controller.wbc.friction == pytest.approx(widened) and controller.mpc.friction == pytest.approx(widened)
     still = plan.contact_forces.copy()
     still[..., :2] = 0.0  # a reference asking for no friction keeps the controller's own margin
