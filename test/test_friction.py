@@ -19,18 +19,22 @@ def test_polygon_lies_in_the_cone_and_touches_it_at_its_vertices(sides):
     for angle in np.linspace(0.0, 2.0 * np.pi, 361):
         direction = np.array([np.cos(angle), np.sin(angle)])
         assert not _inside(rows, np.append(1.001 * mu * fz * direction, fz), sides)  # past the cone: out
-    for k in range(sides):  # a vertex every 2 pi / sides from the x axis, on the cone
-        vertex = np.array([np.cos(2 * np.pi * k / sides), np.sin(2 * np.pi * k / sides)])
+    for k in range(sides):  # a vertex every 2 pi / sides from 45 degrees, on the cone
+        angle = 0.25 * np.pi + 2 * np.pi * k / sides
+        vertex = np.array([np.cos(angle), np.sin(angle)])
         assert _inside(rows, np.append(0.999 * mu * fz * vertex, fz), sides)
 
 
-def test_octagon_holds_the_pyramid_inscribed_in_the_same_cone():
-    """The TO's pyramid |f_x|, |f_y| <= mu / sqrt(2) f_z: every corner is inside the controller's octagon."""
+@pytest.mark.parametrize("sides", [4, 8])
+def test_polygon_holds_the_pyramid_inscribed_in_the_same_cone(sides):
+    """The TO's pyramid |f_x|, |f_y| <= mu / sqrt(2) f_z: every corner is inside (four sides: it is that pyramid)."""
     mu, fz = 0.5, 80.0
-    rows = friction_polygon(mu)
+    rows = friction_polygon(mu, sides)
     side = mu / np.sqrt(2.0) * fz
     for corner in ([1, 1], [1, -1], [-1, 1], [-1, -1]):
-        assert _inside(rows, np.array([0.999 * side * corner[0], 0.999 * side * corner[1], fz]), 8)
+        assert _inside(rows, np.array([0.999 * side * corner[0], 0.999 * side * corner[1], fz]), sides)
+    if sides == 4:
+        assert not _inside(rows, np.array([1.001 * side, 0.0, fz]), sides)
 
 
 def test_bad_coefficients_are_refused():

@@ -18,7 +18,7 @@
       horizon_steps: 10
       step_dt_s: 0.02
       friction: 0.4                 # cone of the friction polygon (friction_sides) inscribed in it
-      friction_sides: 8
+      friction_sides: 4             # the TO's own pyramid
       min_normal_force_n: 1.0
       max_normal_force_n: 150.0
       weight_orientation: [50.0, 50.0, 20.0]

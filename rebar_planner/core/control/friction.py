@@ -1,8 +1,9 @@
 """Linearised friction cones shared by the MPC and the WBC.
 
-A regular polygon inscribed in the cone ``|f_t| <= mu f_z``, with a vertex on each axis: with
-eight sides it holds the TO's pyramid (the square inscribed in the same cone) and never asks
-for more tangential force than ``mu`` allows in any direction. An axis-aligned pyramid
+A regular polygon inscribed in the cone ``|f_t| <= mu f_z`` with a vertex at 45 degrees: with
+four sides it is the TO's pyramid (the square inscribed in the same cone), with eight it holds
+that pyramid and more; neither asks for more tangential force than ``mu`` allows in any
+direction. An axis-aligned pyramid
 ``|f_x|, |f_y| <= mu f_z`` reaches ``sqrt(2) mu`` at its corners: at 0.4 that is 0.57, all of
 the sim's foot-bar friction (0.6), and a stance foot off a round bar's crest slid.
 """
@@ -18,7 +19,7 @@ def friction_polygon(mu: float, sides: int = 8) -> np.ndarray:
         raise ValueError(f"friction coefficient must be positive, got {mu}")
     if sides < 3:
         raise ValueError(f"a friction polygon needs at least 3 sides, got {sides}")
-    facet = np.pi / sides + 2.0 * np.pi * np.arange(sides) / sides  # facet normals between the vertices
+    facet = 0.25 * np.pi + np.pi / sides + 2.0 * np.pi * np.arange(sides) / sides  # normals between the vertices
     rows = np.column_stack([np.cos(facet), np.sin(facet), np.full(sides, -mu * np.cos(np.pi / sides))])
     return np.vstack([rows, [0.0, 0.0, 1.0]])
 

@@ -30,7 +30,7 @@ class MpcParameters:
     horizon_steps: int = 10
     step_dt_s: float = 0.02
     friction: float = 0.4  # cone, as the WBC's: a margin below the foot-bar friction (0.6); widened per reference
-    friction_sides: int = 8  # of the polygon inscribed in the cone
+    friction_sides: int = 4  # of the polygon inscribed in the cone: 4 is the TO's own pyramid
     min_normal_force_n: float = 1.0
     max_normal_force_n: float = 150.0
     weight_orientation: tuple[float, float, float] = (50.0, 50.0, 20.0)

@@ -57,7 +57,7 @@ class WbcParameters:
     # axis), so the vertical cone needs a margin. A TO plan uses up to its own mu (0.5): the controller widens
     # this per reference (ControllerParameters.max_reference_friction; set_friction).
     friction: float = 0.4
-    friction_sides: int = 8  # of the polygon inscribed in the cone
+    friction_sides: int = 8  # of the polygon inscribed in the cone (at 4, the TO's pyramid, plans fell)
     min_normal_force_n: float = 0.0
     max_normal_force_n: float = 200.0
     kp_base_position: float = 400.0  # 1/s^2
