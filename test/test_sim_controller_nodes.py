@@ -103,7 +103,8 @@ def test_lockstep_stand_execute_and_stop(nodes):
     commands = Latest(h, JointCommand, "/joint_command", RELIABLE, keep_all=True)
     robot = RobotModel.from_yaml()
     nominal = robot.nominal_base_height_m - robot.config.foot_radius_m  # base above the foot centres, m
-    assert h.call(Trigger, "/sim/reset", Trigger.Request()).success
+    # The service is up before the latched grid has built the world (under load, seconds later).
+    h.spin_until(lambda: h.call(Trigger, "/sim/reset", Trigger.Request()).success, 30.0, "the sim's world")
     _wait_sim_time(h, odom, 0.5)  # idle: damping only, the robot sags
     q = _robot_state(robot, joints.msg, odom.msg)
     sagged = q[2] - robot.foot_positions(q)[:, 2].mean()
@@ -185,7 +186,8 @@ def test_watchdog_stops_within_50_ms_of_sim_time_when_the_state_goes_stale(nodes
     _start_all(h, lockstep=False, real_time_factor=0.05)
     odom = Latest(h, Odometry, "/odom", SENSOR, keep_all=True)
     commands = Latest(h, JointCommand, "/joint_command", RELIABLE, keep_all=True)
-    assert h.call(Trigger, "/sim/reset", Trigger.Request()).success
+    # The service is up before the latched grid has built the world (under load, seconds later).
+    h.spin_until(lambda: h.call(Trigger, "/sim/reset", Trigger.Request()).success, 30.0, "the sim's world")
     _wait_sim_time(h, odom, 0.05)
     assert _stand(h).success
     t_stand = _t(odom.msg.header.stamp)
