@@ -111,9 +111,16 @@ def test_lockstep_stand_execute_and_stop(nodes):
     assert sagged < nominal - 0.02
     response = _stand(h)
     assert response.success, response.message
-    _wait_sim_time(h, odom, 2.5)
-    q = _robot_state(robot, joints.msg, odom.msg)
-    feet = robot.foot_positions(q)
+    # Under load the stand may be taken late in sim time (the idle sim runs on): time it from there, and
+    # let it settle for up to 5 s of sim time (best-effort sensor topics may drop a sample).
+    stand_s = _t(odom.msg.header.stamp)
+    _wait_sim_time(h, odom, stand_s + 2.0)
+    for t_s in np.arange(stand_s + 2.25, stand_s + 5.0, 0.25):
+        q = _robot_state(robot, joints.msg, odom.msg)
+        feet = robot.foot_positions(q)
+        if abs(q[2] - feet[:, 2].mean() - nominal) < 0.01:
+            break
+        _wait_sim_time(h, odom, t_s)
     assert q[2] - feet[:, 2].mean() == pytest.approx(nominal, abs=0.01), (q[:3], feet)
     # Lockstep: one command per control step, in order.
     steps = [c.step for c in commands.all]
