@@ -6,6 +6,7 @@ import sys
 from collections.abc import Callable
 
 import rclpy
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.task import Future
@@ -26,16 +27,16 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None, *,
         node = make_node()
     except startup_errors as exc:
         rclpy.logging.get_logger("rebar_planner").error(f"cannot start: {exc}")
-        rclpy.try_shutdown()
+        _shutdown()
         sys.exit(1)
     except (KeyboardInterrupt, ExternalShutdownException):
-        rclpy.try_shutdown()
+        _shutdown()
         return
     except Exception:
         if rclpy.ok():
             raise
         # SIGINT shut the context down while the node was still being built: a clean stop.
-        rclpy.try_shutdown()
+        _shutdown()
         return
     spinner = executor()
     spinner.add_node(node)
@@ -50,4 +51,13 @@ def run_node(make_node: Callable[[], Node], args: list[str] | None = None, *,
     finally:
         spinner.shutdown()
         node.destroy_node()
+        _shutdown()
+
+
+def _shutdown() -> None:
+    """``rclpy.try_shutdown``, which can still find the context shut by a concurrent SIGINT handler."""
+    try:
         rclpy.try_shutdown()
+    except RCLError:
+        if rclpy.ok():
+            raise
