@@ -193,7 +193,7 @@ class WholeBodyController:
             rows = slice(6 + 3 * leg, 9 + 3 * leg)
             if contact[leg]:
                 a_eq[rows, :nv] = jcontact[leg]
-                a_eq[rows, nv + 12 + 3 * leg:nv + 15 + 3 * leg] = -np.eye(3)
+                a_eq[rows, self.slack.start + 3 * leg:self.slack.start + 3 * leg + 3] = -np.eye(3)
                 creep = np.clip(ref.foot_positions[leg] - x_feet[leg], -p.stance_pull_limit_m, p.stance_pull_limit_m)
                 creep[2] = min(creep[2], 0.0)  # never pull a stance foot up off its support, only back onto it
                 pull = p.kp_stance * creep - p.kd_stance * (jcontact[leg] @ v)
