@@ -180,6 +180,7 @@ class _StateLog:
         self.odom: dict[int, tuple] = {}
         self.joints: dict[int, tuple] = {}
         self.latest_s = -np.inf
+        self._restart_below_s: dict[str, float] = {}  # per topic, set by clear(): see _from_before_the_reset
         self._subs = [harness.node.create_subscription(Odometry, "/odom", self._on_odom, SENSOR),
                       harness.node.create_subscription(JointState, "/joint_states", self._on_joints, SENSOR)]
         self._harness = harness
@@ -188,18 +189,36 @@ class _StateLog:
     def _ns(stamp) -> int:
         return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
+    def _from_before_the_reset(self, topic: str, stamp) -> bool:
+        """After clear(), a message still in flight from before the reset is dropped until time restarts."""
+        below_s = self._restart_below_s.get(topic)
+        if below_s is None:
+            return False
+        if self._ns(stamp) * 1e-9 <= below_s:
+            del self._restart_below_s[topic]  # time went back: the first state after the reset
+            return False
+        return True
+
     def _on_odom(self, msg) -> None:
+        if self._from_before_the_reset("odom", msg.header.stamp):
+            return
         p, o = msg.pose.pose.position, msg.pose.pose.orientation
         self.odom[self._ns(msg.header.stamp)] = (p.x, p.y, p.z, o.x, o.y, o.z, o.w)
         self.latest_s = self._ns(msg.header.stamp) * 1e-9  # the newest, not the largest: a reset restarts at 0
 
-    def clear(self) -> None:
+    def _on_joints(self, msg) -> None:
+        if self._from_before_the_reset("joints", msg.header.stamp):
+            return
+        self.joints[self._ns(msg.header.stamp)] = (list(msg.name), tuple(msg.position))
+
+    def clear(self, restart_below_s: float) -> None:
+        """Forget the run so far, after a sim reset: keep nothing of a topic until a stamp at or below
+        ``restart_below_s`` (s) and the newest seen so far arrives (in flight from before the reset)."""
+        below_s = min(self.latest_s, restart_below_s) if np.isfinite(self.latest_s) else restart_below_s
+        self._restart_below_s = {"odom": below_s, "joints": below_s}
         self.odom.clear()
         self.joints.clear()
         self.latest_s = -np.inf
-
-    def _on_joints(self, msg) -> None:
-        self.joints[self._ns(msg.header.stamp)] = (list(msg.name), tuple(msg.position))
 
     def configurations(self, joint_names: list[str]) -> tuple[np.ndarray, np.ndarray]:
         """Sim times (K,) s and pinocchio configurations (K, nq) where both messages of a stamp arrived."""
@@ -365,7 +384,7 @@ def execute_trajectory(harness: Harness, trajectory: WholeBodyTrajectory, grid: 
         first_q = np.concatenate([trajectory.base_pose[0], trajectory.joint_positions[0]])
         _set_reset_configuration(harness, first_q if p.start_at_first_knot else [], p.service_timeout_wall_s)
         _reset_sim(harness, p.service_timeout_wall_s)
-        log.clear()
+        log.clear(restart_below_s=p.reset_settle_s)
         # The sim steps only on the controller's commands: once it has moved, the controller has a state.
         _wait_sim_time(harness, log, p.reset_settle_s, p.service_timeout_wall_s, "after the reset")
         measured_trajectory = held_end(robot, trajectory, p.last_knot_hold_s)

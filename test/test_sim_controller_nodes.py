@@ -60,9 +60,19 @@ class Latest:
     def __init__(self, h, msg_type, topic: str, qos, keep_all: bool = False) -> None:
         self.msg, self.all = None, []
         self.keep_all = keep_all
+        self._restart_below_s: float | None = None
         h.node.create_subscription(msg_type, topic, self._on, qos)
 
+    def restart(self, below_s: float) -> None:
+        """After a sim reset: forget, and drop what is still in flight until a stamp <= ``below_s`` (s)."""
+        self.msg, self.all = None, []
+        self._restart_below_s = below_s
+
     def _on(self, msg) -> None:
+        if self._restart_below_s is not None:
+            if _t(msg.header.stamp) > self._restart_below_s:
+                return  # from before the reset
+            self._restart_below_s = None
         self.msg = msg
         if self.keep_all:
             self.all.append(msg)
@@ -94,6 +104,24 @@ def _robot_state(robot: RobotModel, joints: JointState, odom: Odometry) -> np.nd
     return np.concatenate([[p.x, p.y, p.z, o.x, o.y, o.z, o.w], np.asarray(joints.position)[order]])
 
 
+def _sag_and_freeze(h, odom: Latest, joints: Latest, sag_s: float = 0.15, latest_s: float = 0.4,
+                    tries: int = 3) -> np.ndarray:
+    """Let the reset robot sag on damping alone for ``sag_s``, then freeze the lockstep sim (muted sensors: no
+    state, no command, no step); the frozen configuration. Past ``latest_s`` the body lands on the mat and the
+    feet kick up off the bars, so a freeze that came later is reset and tried again."""
+    robot = RobotModel.from_yaml()
+    for _ in range(tries):
+        for topic in (odom, joints):  # a state from before the reset must not pass for one after it
+            topic.restart(below_s=0.05)
+        _wait_sim_time(h, odom, sag_s)
+        assert h.call(SetBool, "/sim/mute_sensors", SetBool.Request(data=True)).success
+        if _t(odom.msg.header.stamp) < latest_s:
+            return _robot_state(robot, joints.msg, odom.msg)
+        assert h.call(SetBool, "/sim/mute_sensors", SetBool.Request(data=False)).success
+        assert h.call(Trigger, "/sim/reset", Trigger.Request()).success
+    raise AssertionError(f"the sim could not be frozen before {latest_s} s of sag in {tries} tries")
+
+
 @pytest.mark.slow
 def test_lockstep_stand_execute_and_stop(nodes):
     h = nodes
@@ -105,24 +133,19 @@ def test_lockstep_stand_execute_and_stop(nodes):
     nominal = robot.nominal_base_height_m - robot.config.foot_radius_m  # base above the foot centres, m
     # The service is up before the latched grid has built the world (under load, seconds later).
     h.spin_until(lambda: h.call(Trigger, "/sim/reset", Trigger.Request()).success, 30.0, "the sim's world")
-    _wait_sim_time(h, odom, 0.5)  # idle: damping only, the robot sags
-    q = _robot_state(robot, joints.msg, odom.msg)
+    q = _sag_and_freeze(h, odom, joints)
     sagged = q[2] - robot.foot_positions(q)[:, 2].mean()
     assert sagged < nominal - 0.02
     response = _stand(h)
     assert response.success, response.message
-    # Under load the stand may be taken late in sim time (the idle sim runs on): time it from there, and
-    # let it settle for up to 5 s of sim time (best-effort sensor topics may drop a sample).
     stand_s = _t(odom.msg.header.stamp)
+    assert h.call(SetBool, "/sim/mute_sensors", SetBool.Request(data=False)).success
     _wait_sim_time(h, odom, stand_s + 2.0)
-    for t_s in np.arange(stand_s + 2.25, stand_s + 5.0, 0.25):
-        q = _robot_state(robot, joints.msg, odom.msg)
-        feet = robot.foot_positions(q)
-        if abs(q[2] - feet[:, 2].mean() - nominal) < 0.01:
-            break
-        _wait_sim_time(h, odom, t_s)
-    assert q[2] - feet[:, 2].mean() == pytest.approx(nominal, abs=0.01), (q[:3], feet)
+    q = _robot_state(robot, joints.msg, odom.msg)
+    feet = robot.foot_positions(q)
+    assert q[2] - feet[:, 2].mean() == pytest.approx(nominal, abs=0.005), (stand_s, q[:3], feet)
     # Lockstep: one command per control step, in order.
+    h.spin_until(lambda: commands.all[-1].step >= 1200, 30.0, "the commands up to step 1200")
     steps = [c.step for c in commands.all]
     steps = steps[len(steps) - 1 - steps[::-1].index(0):]  # since the reset (the sim ran before it)
     assert steps == sorted(steps) and steps[-1] >= 1200
@@ -180,10 +203,12 @@ def test_lockstep_stand_execute_and_stop(nodes):
     assert np.any(np.asarray(commands.all[-1].effort) != 0.0)
 
     assert h.call(Trigger, "/stop", Trigger.Request()).success
+    # Commands sent before the stop may still be queued (reliable): wait for the first damping-only one.
+    h.spin_until(lambda: np.all(np.asarray(commands.all[-1].effort) == 0.0), 30.0, "a damping-only command")
     count = len(commands.all)
     h.spin_until(lambda: len(commands.all) > count + 5, 30.0, "commands after stop")
-    last = commands.all[-1]
-    assert np.all(np.asarray(last.effort) == 0.0) and np.all(np.asarray(last.kd) > 0.0)
+    for command in commands.all[count - 1:]:
+        assert np.all(np.asarray(command.effort) == 0.0) and np.all(np.asarray(command.kd) > 0.0)
 
 
 @pytest.mark.slow
