@@ -31,6 +31,7 @@ from rebar_planner.harness import Harness, HarnessError, NodeProcess, find_execu
 
 SIM_RESET_SERVICE = "/sim/reset"
 SIM_SET_PARAMETERS_SERVICE = "/sim/set_parameters"
+SIM_MUTE_SERVICE = "/sim/mute_sensors"
 STAND_SERVICE = "/stand"
 STOP_SERVICE = "/stop"
 EXECUTE_ACTION = "/execute_trajectory"
@@ -180,7 +181,6 @@ class _StateLog:
         self.odom: dict[int, tuple] = {}
         self.joints: dict[int, tuple] = {}
         self.latest_s = -np.inf
-        self._restart_below_s: dict[str, float] = {}  # per topic, set by clear(): see _from_before_the_reset
         self._subs = [harness.node.create_subscription(Odometry, "/odom", self._on_odom, SENSOR),
                       harness.node.create_subscription(JointState, "/joint_states", self._on_joints, SENSOR)]
         self._harness = harness
@@ -189,33 +189,15 @@ class _StateLog:
     def _ns(stamp) -> int:
         return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
-    def _from_before_the_reset(self, topic: str, stamp) -> bool:
-        """After clear(), a message still in flight from before the reset is dropped until time restarts."""
-        below_s = self._restart_below_s.get(topic)
-        if below_s is None:
-            return False
-        if self._ns(stamp) * 1e-9 <= below_s:
-            del self._restart_below_s[topic]  # time went back: the first state after the reset
-            return False
-        return True
-
     def _on_odom(self, msg) -> None:
-        if self._from_before_the_reset("odom", msg.header.stamp):
-            return
         p, o = msg.pose.pose.position, msg.pose.pose.orientation
         self.odom[self._ns(msg.header.stamp)] = (p.x, p.y, p.z, o.x, o.y, o.z, o.w)
         self.latest_s = self._ns(msg.header.stamp) * 1e-9  # the newest, not the largest: a reset restarts at 0
 
     def _on_joints(self, msg) -> None:
-        if self._from_before_the_reset("joints", msg.header.stamp):
-            return
         self.joints[self._ns(msg.header.stamp)] = (list(msg.name), tuple(msg.position))
 
-    def clear(self, restart_below_s: float) -> None:
-        """Forget the run so far, after a sim reset: keep nothing of a topic until a stamp at or below
-        ``restart_below_s`` (s) and the newest seen so far arrives (in flight from before the reset)."""
-        below_s = min(self.latest_s, restart_below_s) if np.isfinite(self.latest_s) else restart_below_s
-        self._restart_below_s = {"odom": below_s, "joints": below_s}
+    def clear(self) -> None:
         self.odom.clear()
         self.joints.clear()
         self.latest_s = -np.inf
@@ -354,6 +336,34 @@ def _reset_sim(harness: Harness, timeout_s: float) -> str:
             harness.spin_until(lambda at=retry_at: time.monotonic() > at, 5.0, "a retry of the sim reset")
 
 
+def _mute_sensors(harness: Harness, muted: bool, timeout_s: float) -> None:
+    from std_srvs.srv import SetBool
+
+    try:
+        response = harness.call(SetBool, SIM_MUTE_SERVICE, SetBool.Request(data=muted), timeout_s=timeout_s)
+    except HarnessError as exc:
+        raise ExecutionError(f"{SIM_MUTE_SERVICE}: {exc}") from None
+    if not response.success:
+        raise ExecutionError(f"{SIM_MUTE_SERVICE} refused: {response.message}")
+
+
+def reset_sim(harness: Harness, on_reset: Callable[[], None] = lambda: None, timeout_s: float = 30.0,
+              flush_wall_s: float = 0.2) -> str:
+    """Reset the lockstep sim with its sensors muted, so that no state from before the reset passes for one
+    after it: muted, it publishes no state, the controller sends no command, and it does not step. States
+    still in flight are delivered for ``flush_wall_s`` (wall), then the reset, then ``on_reset()`` (forget
+    what was logged), then the sensors again. The sim's answer to the reset is returned."""
+    _mute_sensors(harness, True, timeout_s)
+    try:
+        flushed_at = time.monotonic() + flush_wall_s
+        harness.spin_until(lambda: time.monotonic() > flushed_at, flush_wall_s + 5.0, "states in flight")
+        message = _reset_sim(harness, timeout_s)
+        on_reset()
+    finally:
+        _mute_sensors(harness, False, timeout_s)
+    return message
+
+
 def _wait_sim_time(harness: Harness, log: _StateLog, time_s: float, timeout_s: float, what: str) -> None:
     try:
         harness.spin_until(lambda: log.latest_s >= time_s, timeout_s, f"sim time {time_s:.2f} s ({what})")
@@ -383,8 +393,7 @@ def execute_trajectory(harness: Harness, trajectory: WholeBodyTrajectory, grid: 
     try:
         first_q = np.concatenate([trajectory.base_pose[0], trajectory.joint_positions[0]])
         _set_reset_configuration(harness, first_q if p.start_at_first_knot else [], p.service_timeout_wall_s)
-        _reset_sim(harness, p.service_timeout_wall_s)
-        log.clear(restart_below_s=p.reset_settle_s)
+        reset_sim(harness, log.clear, p.service_timeout_wall_s)
         # The sim steps only on the controller's commands: once it has moved, the controller has a state.
         _wait_sim_time(harness, log, p.reset_settle_s, p.service_timeout_wall_s, "after the reset")
         measured_trajectory = held_end(robot, trajectory, p.last_knot_hold_s)

@@ -29,6 +29,10 @@ _DOMAIN_LOCK_DIR = Path(tempfile.gettempdir()) / "rebar_planner_domains"
 _PR_SET_PDEATHSIG = 1
 
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+# Fast DDS 2.14's shared-memory transport can stop delivering to a process that reuses the port of one
+# that was killed (eProsima/Fast-DDS#5053, #5469): the harness kills nodes, so its DDS goes over UDP on
+# loopback only. A user's own shell keeps its setting.
+os.environ.setdefault("FASTDDS_BUILTIN_TRANSPORTS", "UDPv4")
 
 
 class HarnessError(RuntimeError):

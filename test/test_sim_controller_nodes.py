@@ -23,6 +23,7 @@ from std_srvs.srv import SetBool, Trigger
 from rebar_planner import harness as harness_module
 from rebar_planner.core.control.reference import stand_reference_from_state
 from rebar_planner.core.robot import RobotModel
+from rebar_planner.execution import reset_sim
 from rebar_planner.nodes.conversions import trajectory_to_msg
 from rebar_planner.nodes.qos import RELIABLE, SENSOR
 
@@ -60,19 +61,12 @@ class Latest:
     def __init__(self, h, msg_type, topic: str, qos, keep_all: bool = False) -> None:
         self.msg, self.all = None, []
         self.keep_all = keep_all
-        self._restart_below_s: float | None = None
         h.node.create_subscription(msg_type, topic, self._on, qos)
 
-    def restart(self, below_s: float) -> None:
-        """After a sim reset: forget, and drop what is still in flight until a stamp <= ``below_s`` (s)."""
+    def clear(self) -> None:
         self.msg, self.all = None, []
-        self._restart_below_s = below_s
 
     def _on(self, msg) -> None:
-        if self._restart_below_s is not None:
-            if _t(msg.header.stamp) > self._restart_below_s:
-                return  # from before the reset
-            self._restart_below_s = None
         self.msg = msg
         if self.keep_all:
             self.all.append(msg)
@@ -106,19 +100,17 @@ def _robot_state(robot: RobotModel, joints: JointState, odom: Odometry) -> np.nd
 
 def _sag_and_freeze(h, odom: Latest, joints: Latest, sag_s: float = 0.15, latest_s: float = 0.4,
                     tries: int = 3) -> np.ndarray:
-    """Let the reset robot sag on damping alone for ``sag_s``, then freeze the lockstep sim (muted sensors: no
-    state, no command, no step); the frozen configuration. Past ``latest_s`` the body lands on the mat and the
-    feet kick up off the bars, so a freeze that came later is reset and tried again."""
+    """Reset, let the robot sag on damping alone for ``sag_s``, then freeze the lockstep sim (muted sensors:
+    no state, no command, no step); the frozen configuration. Past ``latest_s`` the body lands on the mat and
+    the feet kick up off the bars, so a freeze that came later is tried again."""
     robot = RobotModel.from_yaml()
     for _ in range(tries):
-        for topic in (odom, joints):  # a state from before the reset must not pass for one after it
-            topic.restart(below_s=0.05)
+        reset_sim(h, on_reset=lambda: (odom.clear(), joints.clear()))  # nothing from before the reset is kept
         _wait_sim_time(h, odom, sag_s)
         assert h.call(SetBool, "/sim/mute_sensors", SetBool.Request(data=True)).success
         if _t(odom.msg.header.stamp) < latest_s:
             return _robot_state(robot, joints.msg, odom.msg)
         assert h.call(SetBool, "/sim/mute_sensors", SetBool.Request(data=False)).success
-        assert h.call(Trigger, "/sim/reset", Trigger.Request()).success
     raise AssertionError(f"the sim could not be frozen before {latest_s} s of sag in {tries} tries")
 
 
@@ -131,9 +123,7 @@ def test_lockstep_stand_execute_and_stop(nodes):
     commands = Latest(h, JointCommand, "/joint_command", RELIABLE, keep_all=True)
     robot = RobotModel.from_yaml()
     nominal = robot.nominal_base_height_m - robot.config.foot_radius_m  # base above the foot centres, m
-    # The service is up before the latched grid has built the world (under load, seconds later).
-    h.spin_until(lambda: h.call(Trigger, "/sim/reset", Trigger.Request()).success, 30.0, "the sim's world")
-    q = _sag_and_freeze(h, odom, joints)
+    q = _sag_and_freeze(h, odom, joints)  # the reset waits for the sim's world (built from the latched grid)
     sagged = q[2] - robot.foot_positions(q)[:, 2].mean()
     assert sagged < nominal - 0.02
     response = _stand(h)
