@@ -105,6 +105,9 @@ class WbcSolution:
     status: str
 
 
+_EYE3 = np.eye(3)
+
+
 class WholeBodyController:
     """The 500 Hz QP: builds the two levels from pinocchio terms and solves them with proxsuite."""
 
@@ -132,6 +135,13 @@ class WholeBodyController:
         self.set_friction(self.p.friction)
         self.leg_of_joint = self._leg_of_joint()
         self.joint_friction_n_m = self.p.joint_friction_compensation * np.asarray(self.model.friction[6:], dtype=float)
+        # Per tick only the terms that change are written: the constant cost and bound pieces are built once.
+        self._h_constant = self.p.weight_regularisation * np.eye(self.nx)
+        self._h_constant[self.slack, self.slack] += self.p.weight_contact_slack * np.eye(12)
+        self._h_constant[self.forces, self.forces] += self.p.weight_force * np.eye(12)
+        self._h_constant[6:self.nv, 6:self.nv] += self.p.weight_posture * np.eye(self.nj)
+        self._foot_bounds = {loaded: friction_bounds(self.p.friction_sides, loaded, self.p.min_normal_force_n,
+                                                     self.p.max_normal_force_n) for loaded in (False, True)}
 
     def set_friction(self, mu: float) -> None:
         """Keep stance forces in the polygon inscribed in the cone ``|f_t| <= mu f_z`` from the next solve on."""
@@ -154,7 +164,9 @@ class WholeBodyController:
         """Mass matrix, nonlinear terms, foot and base Jacobians and drifts (J-dot v), from pinocchio."""
         model, data = self.model, self.data
         pin.computeAllTerms(model, data, q, v)
-        mass = np.triu(data.M) + np.triu(data.M, 1).T
+        upper = np.triu(data.M)
+        mass = upper + upper.T
+        mass[np.diag_indices(self.nv)] *= 0.5
         nle = data.nle.copy()
         pin.forwardKinematics(model, data, q, v, np.zeros(self.nv))
         pin.updateFramePlacements(model, data)
@@ -175,7 +187,7 @@ class WholeBodyController:
     def solve(self, q: np.ndarray, v: np.ndarray, ref: ReferenceSample, mpc_forces: np.ndarray,
               contact: np.ndarray | None = None) -> WbcSolution:
         """Torques and PD targets tracking ``ref`` from state (q, v) with the given stance flags."""
-        p, nv, nj = self.p, self.nv, self.nj
+        p, nv = self.p, self.nv
         contact = ref.contact if contact is None else np.asarray(contact, dtype=bool)
         terms = self.update_model(q, v)
         mass, nle, jb, db = terms.mass, terms.nle, terms.base_jacobian, terms.base_drift
@@ -193,13 +205,13 @@ class WholeBodyController:
             rows = slice(6 + 3 * leg, 9 + 3 * leg)
             if contact[leg]:
                 a_eq[rows, :nv] = jcontact[leg]
-                a_eq[rows, self.slack.start + 3 * leg:self.slack.start + 3 * leg + 3] = -np.eye(3)
+                a_eq[rows, self.slack.start + 3 * leg:self.slack.start + 3 * leg + 3] = -_EYE3
                 creep = np.clip(ref.foot_positions[leg] - x_feet[leg], -p.stance_pull_limit_m, p.stance_pull_limit_m)
                 creep[2] = min(creep[2], 0.0)  # never pull a stance foot up off its support, only back onto it
                 pull = p.kp_stance * creep - p.kd_stance * (jcontact[leg] @ v)
                 b_eq[rows] = pull - dcontact[leg]
             else:
-                a_eq[rows, nv + 3 * leg:nv + 3 * leg + 3] = np.eye(3)
+                a_eq[rows, nv + 3 * leg:nv + 3 * leg + 3] = _EYE3
         c_in = np.zeros((self.n_in, self.nx))
         lower = np.full(self.n_in, -np.inf)
         upper = np.full(self.n_in, np.inf)
@@ -207,22 +219,20 @@ class WholeBodyController:
         c_in[0:nf, self.forces] = self.friction_rows
         for leg in range(4):
             i = rows_per_foot * leg
-            lower[i:i + rows_per_foot], upper[i:i + rows_per_foot] = friction_bounds(
-                p.friction_sides, bool(contact[leg]), p.min_normal_force_n, p.max_normal_force_n)
+            lower[i:i + rows_per_foot], upper[i:i + rows_per_foot] = self._foot_bounds[bool(contact[leg])]
         tau_limit = self.robot.effort_limits
         c_in[nf:, :nv] = mass[6:]
         c_in[nf:, self.forces] = -jc[:, 6:].T
         lower[nf:] = -tau_limit - nle[6:]
         upper[nf:] = tau_limit - nle[6:]
-        # ---- level 2: weighted tasks
-        h = p.weight_regularisation * np.eye(self.nx)
-        h[self.slack, self.slack] += p.weight_contact_slack * np.eye(12)
+        # ---- level 2: weighted tasks, each 0.5 w |rows x - target|^2 added into the blocks of x it reads
+        h = self._h_constant.copy()
         g = np.zeros(self.nx)
+        h_acc, g_acc = h[:nv, :nv], g[:nv]  # views: tasks on the accelerations
 
-        def task(rows: np.ndarray, target: np.ndarray, weight: float) -> None:
-            nonlocal g
-            h[:, :] += weight * rows.T @ rows
-            g -= weight * rows.T @ target
+        def acceleration_task(jacobian: np.ndarray, target: np.ndarray, weight: float) -> None:
+            h_acc[:, :] += weight * jacobian.T @ jacobian
+            g_acc[:] -= weight * jacobian.T @ target
 
         for leg in range(4):
             if contact[leg]:
@@ -230,9 +240,7 @@ class WholeBodyController:
             vel = jac[leg] @ v
             acc = (ref.foot_accelerations[leg] + p.kp_swing * (ref.foot_positions[leg] - x_feet[leg])
                    + p.kd_swing * (ref.foot_velocities[leg] - vel))
-            rows = np.zeros((3, self.nx))
-            rows[:, :nv] = jac[leg]
-            task(rows, acc - drift[leg], p.weight_swing)
+            acceleration_task(jac[leg], acc - drift[leg], p.weight_swing)
         base = self.data.oMf[self.base_frame_id]
         twist = jb @ v
         acc_lin = (ref.base_linear_acceleration + p.kp_base_position * (ref.base_position - base.translation)
@@ -240,17 +248,13 @@ class WholeBodyController:
         acc_ang = (ref.base_angular_acceleration
                    + p.kp_base_orientation * (base.rotation @ pin.log3(base.rotation.T @ ref.base_rotation))
                    + p.kd_base_orientation * (ref.base_angular_velocity - twist[3:6]))
-        rows = np.zeros((6, self.nx))
-        rows[:, :nv] = jb
-        task(rows, np.concatenate([acc_lin, acc_ang]) - db, p.weight_base)
-        rows = np.zeros((12, self.nx))
-        rows[:, self.forces] = np.eye(12)
-        task(rows, np.where(np.repeat(contact, 3), np.asarray(mpc_forces, dtype=float).ravel(), 0.0), p.weight_force)
+        acceleration_task(jb, np.concatenate([acc_lin, acc_ang]) - db, p.weight_base)
+        # The force and posture tasks select x directly: their h blocks are in _h_constant.
+        g[self.forces] -= p.weight_force * np.where(np.repeat(contact, 3), np.asarray(mpc_forces, dtype=float).ravel(),
+                                                    0.0)
         qj, dqj = q[7:], v[6:]
         qdd_posture = p.kp_posture * (ref.joint_positions - qj) + p.kd_posture * (ref.joint_velocities - dqj)
-        rows = np.zeros((nj, self.nx))
-        rows[:, 6:nv] = np.eye(nj)
-        task(rows, qdd_posture, p.weight_posture)
+        g[6:nv] -= p.weight_posture * qdd_posture
         if not self._initialised:
             self.qp.init(h, g, a_eq, b_eq, c_in, lower, upper)
             self._initialised = True
