@@ -5,10 +5,10 @@ in-process accumulation on case1, 22 modes, 21 transitions, 10.5 s) runs in proc
 after a 0.5 s hold. Issue #6 asks: no fall, every landing on its planned bar within 5 mm of the bar axis at
 touchdown, base position RMS below 2 cm. Seed 4 meets all three for its first 20 transitions (asserted
 below); in the last one the robot balances on the FL-RR diagonal for 0.4 s (the TO leaves the newly landed
-FR unloaded), drifts 11 cm sideways and tips over. Seed 0 went to the goal with no fall (base RMS 13 mm, its
-20th landing 7.4 mm off the bar axis) in every run alone and in one full test run, and fell in another:
-that outcome sits on a knife's edge, so it is measured (closing note of issue #6), not asserted here.
-Of six such plans (seeds 0-5) the other four fell at 4-10 s.
+FR unloaded), drifts sideways and its last landing misses by 41 mm. Seed 0 goes to the goal in process with
+no fall (base RMS 7.4 mm, every landing within 1.7 mm of its bar axis), but fell once in a full test run and
+falls through the DDS nodes (a 1 s first-knot hold instead of 0.5 s): that outcome sits on a knife's edge, so
+it is measured (closing note of issue #6), not asserted here. Of six such plans (seeds 0-5) three fall.
 """
 
 from __future__ import annotations
