@@ -28,6 +28,7 @@ from rebar_planner.core.robot import RobotModel
 from rebar_planner.core.tracking import TrackingReport, tracking_report
 from rebar_planner.core.trajectory import WholeBodyTrajectory
 from rebar_planner.harness import Harness, HarnessError, NodeProcess, find_executable, parameter_argument
+from rebar_planner.paths import node_params_file
 
 SIM_RESET_SERVICE = "/sim/reset"
 SIM_SET_PARAMETERS_SERVICE = "/sim/set_parameters"
@@ -115,7 +116,9 @@ def package_source_root() -> Path:
 def start_node(harness: Harness, executable: str, parameters: dict | None = None, params_file: Path | None = None,
                ready_service: str | None = None, ready_topic: str | None = None,
                timeout_s: float = 60.0) -> NodeProcess:
-    """Start a node executable as ``ros2 run`` would; the source module (``python -m``) until setup.sh installs it."""
+    """Start a node executable as ``ros2 run`` would, with its ``config/params`` file unless ``params_file`` is
+    given; the source module (``python -m``) until setup.sh installs it."""
+    params_file = params_file if params_file is not None else node_params_file(executable)
     try:
         find_executable(executable)
     except HarnessError:
@@ -132,12 +135,8 @@ def start_node(harness: Harness, executable: str, parameters: dict | None = None
 
 def start_recorder(harness: Harness, bag_dir: Path, timeout_s: float = 60.0) -> NodeProcess:
     """The recorder node writing every project topic (config/params/recorder.yaml) into the new rosbag2 ``bag_dir``."""
-    from rebar_planner.paths import config_path
-
-    params = config_path("params", "recorder.yaml")
     return start_node(harness, "recorder", {"bag_path": str(bag_dir), "flush_period_s": 0.5},
-                      params_file=params if params.is_file() else None, ready_service="/recorder/get_parameters",
-                      timeout_s=timeout_s)
+                      ready_service="/recorder/get_parameters", timeout_s=timeout_s)
 
 
 def stop_node(harness: Harness, node: NodeProcess) -> int:

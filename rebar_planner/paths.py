@@ -32,6 +32,12 @@ def config_path(*parts: str) -> Path:
     return share_dir().joinpath("config", *parts)
 
 
+def node_params_file(executable: str) -> Path | None:
+    """``config/params/<executable>.yaml``, as a launch file would pass it; None when the node has none."""
+    path = config_path("params", f"{executable}.yaml")
+    return path if path.is_file() else None
+
+
 def grid_path(name_or_path: str) -> Path:
     """A scenario name (``case1``) or a grid file path."""
     candidate = Path(name_or_path)

@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from rebar_planner.harness import Harness, HarnessError
+from rebar_planner.paths import node_params_file
 
 ACCUMULATE_ACTION = "/accumulate_experience"
 PLAN_SERVICE = "/plan"
@@ -43,19 +44,21 @@ def start_planning_stack(harness: Harness, options: StackOptions) -> None:
     grid = str(options.grid_file)
     steps: list[tuple[str, Callable[[], object]]] = [
         ("grid_map", lambda: harness.start("grid_map", parameters={"grid_file": grid},
+                                           params_file=node_params_file("grid_map"),
                                            ready_service="/grid_map/load_grid", timeout_s=options.start_timeout_s)),
-        ("torso_planner", lambda: harness.start("torso_planner", ready_topic="/torso_path",
-                                                timeout_s=options.start_timeout_s)),
+        ("torso_planner", lambda: harness.start("torso_planner", params_file=node_params_file("torso_planner"),
+                                                ready_topic="/torso_path", timeout_s=options.start_timeout_s)),
     ]
     for i in range(options.servers):
         params = {**options.to_server_parameters, "service_name": to_server_service(i),
                   **({"solver": options.solver} if options.solver else {})}
         steps.append((f"to_server_{i}", lambda i=i, params=params: harness.start(
-            "to_server", name=f"to_server_{i}", parameters=params,
+            "to_server", name=f"to_server_{i}", parameters=params, params_file=node_params_file("to_server"),
             ready_service=to_server_service(i), timeout_s=options.start_timeout_s)))
     steps.append(("contact_planner", lambda: harness.start(
         "contact_planner", parameters={**options.contact_planner_parameters,
                                        "experience_db": str(options.experience_db)},
+        params_file=node_params_file("contact_planner"),
         ready_service=PLAN_SERVICE, timeout_s=options.start_timeout_s)))
     for name, start in steps:
         try:
