@@ -25,7 +25,7 @@ from rebar_planner.core.accumulate import (
     jsonl_appender,
 )
 from rebar_planner.core.experience import Experience
-from rebar_planner.core.experience_store import ExperienceKey, ExperienceStore, TrialExistsError
+from rebar_planner.core.experience_store import ExperienceKey, ExperienceStore, StoredPlan, TrialExistsError
 from rebar_planner.core.grid import load_grid
 from rebar_planner.core.modes import LEGS, Foothold, Lead, Mode, ModeFamily
 
@@ -141,6 +141,25 @@ def test_a_successful_trial_chains_states_and_sums_the_path_cost(grid):
     row = json.loads(json.dumps(record.to_json()))
     assert set(row) >= {"index", "reached_goal", "search_time_s", "to_time_s", "subproblems", "path_cost"}
     assert row["subproblems"] == {"succeeded": 3, "failed": 0, "not_attempted": 0}
+
+
+def test_a_trial_that_reaches_the_goal_commits_its_plan_with_it(grid, tmp_path):
+    good, bad = walking_lead(2, 0.1), walking_lead(2, 0.3)
+    table = OutcomeTable({**table_for(good, [solved(10.0, 0.5), solved(20.0, 0.7)]),
+                          **table_for(bad, [solved(10.0, 0.5), failed(0.2)])})
+    key = ExperienceKey.of("go1", grid)
+    seen = []
+
+    def plan_of(trial):
+        seen.append(trial.record.index)
+        return StoredPlan("query", trial.record.path_cost, {"modes": len(trial.lead.modes)}, b"npz")
+
+    with ExperienceStore(tmp_path / "exp.db") as store:
+        accumulator = ExperienceAccumulator(grid, store.load(grid, "go1"), ToySearch([bad, good]), table,
+                                            store=store, key=key, plan_of=plan_of)
+        accumulator.run(2)
+        assert seen == [1]  # the failed trial 0 keeps no plan
+        assert store.best_plan(key, "query") == StoredPlan("query", 30.0, {"modes": 3}, b"npz", "default", 1)
 
 
 def test_cancellation_keeps_what_was_learned(grid, tmp_path):

@@ -37,3 +37,16 @@ def test_a_diagonal_switch_waits_on_the_shared_edge():
     fr, rl, rr, fl_landed = np.array([0.2, -0.1]), np.array([-0.2, 0.1]), np.array([-0.2, -0.1]), np.array([0.3, 0.1])
     point = balance_point(np.array([fr, rl, rr]), np.array([fr, rl]), fl_landed)
     assert point == pytest.approx((fr + rl) / 2)
+
+
+def test_a_diagonal_switch_with_a_margin_waits_inside_the_current_triangle():
+    """With ``diagonal_margin_m`` the CoM stops that far inside the current stance, off the diagonal
+    towards its third foot (the next transition's support phase carries it across)."""
+    fr, rl, rr, fl_landed = np.array([0.2, -0.1]), np.array([-0.2, 0.1]), np.array([-0.2, -0.1]), np.array([0.3, 0.1])
+    point = balance_point(np.array([fr, rl, rr]), np.array([fr, rl]), fl_landed, diagonal_margin_m=0.02)
+    edge = rl - fr
+    normal = np.array([-edge[1], edge[0]]) / np.linalg.norm(edge)
+    assert abs((point - fr) @ normal) == pytest.approx(0.02, abs=1e-12)
+    assert np.sign((point - fr) @ normal) == np.sign((rr - fr) @ normal)  # on RR's side: inside FR-RL-RR
+    towards, to_rr = point - (fr + rl) / 2, rr - (fr + rl) / 2
+    assert towards[0] * to_rr[1] - towards[1] * to_rr[0] == pytest.approx(0.0, abs=1e-12)  # towards RR

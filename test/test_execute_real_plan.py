@@ -2,13 +2,10 @@
 
 Each plan (test/data/plans/case1_seed<S>, written by test/support/accumulated_plan.py: trial 2 of an
 in-process accumulation on case1, 22 modes, 21 transitions, 10.5 s) runs in process from its first knot
-after a 0.5 s hold. Issue #6 asks: no fall, every landing on its planned bar within 5 mm of the bar axis at
-touchdown, base position RMS below 2 cm. Seed 4 meets all three for its first 20 transitions (asserted
-below); in the last one the robot balances on the FL-RR diagonal for 0.4 s (the TO leaves the newly landed
-FR unloaded), drifts sideways and its last landing misses by 41 mm. Seed 0 goes to the goal in process with
-no fall (base RMS 7.4 mm, every landing within 1.7 mm of its bar axis), but fell once in a full test run and
-falls through the DDS nodes (a 1 s first-knot hold instead of 0.5 s): that outcome sits on a knife's edge, so
-it is measured (closing note of issue #6), not asserted here. Of six such plans (seeds 0-5) three fall.
+after a 0.5 s hold, to its end. Issue #6 asks: no fall, every landing on its planned bar within 5 mm of the
+bar axis at touchdown, base position RMS below 2 cm. The plans' transitions open with a four-foot support
+phase and keep every stance foot loaded (TOParameters.support_knots, min_stance_force_n); before they did,
+three of six such plans fell at a diagonal switch.
 """
 
 from __future__ import annotations
@@ -32,7 +29,7 @@ MAX_BASE_RMS_M = 0.02
 MAX_LANDING_LATERAL_M = 0.005
 
 
-@pytest.fixture(scope="module", params=["case1_seed0", "case1_seed4"])
+@pytest.fixture(scope="module", params=["case1_seed0", "case1_seed3"])
 def written_plan(request):
     return read_plan(PLANS / request.param)
 
@@ -54,11 +51,11 @@ def test_plan_data_is_a_checked_case1_plan(robot, case1_grid, written_plan):
 
 
 @pytest.mark.slow
-def test_seed4_plan_tracks_its_first_20_transitions(robot, case1_grid):
-    plan = read_plan(PLANS / "case1_seed4").trajectory
-    record, _, report = run_plan_in_process(robot, case1_grid, plan, HOLD_S, run_s=HOLD_S + 10.1)
+def test_plan_walks_to_its_end_with_every_landing_on_its_bar(robot, case1_grid, written_plan):
+    plan = written_plan.trajectory
+    record, _, report = run_plan_in_process(robot, case1_grid, plan, HOLD_S, settle_s=0.3)
     _no_fall(record, plan)
-    assert len(report.landings) == 20
+    assert len(report.landings) == 21
     for landing in report.landings:
         assert landing.lateral_error_m < MAX_LANDING_LATERAL_M, landing
     assert report.base_position_rms_m < MAX_BASE_RMS_M, report

@@ -22,6 +22,7 @@ from rebar_planner.core.experience_store import (
     ExperienceKey,
     ExperienceStore,
     ExperienceStoreError,
+    StoredPlan,
     TrialExistsError,
 )
 from rebar_planner.core.grid import load_grid
@@ -117,6 +118,43 @@ def test_a_cost_that_is_nan_or_negative_is_refused(tmp_path, grid):
             with pytest.raises(ValueError, match="cost"):
                 store.record_update(ExperienceKey.of("go1", grid), s, d, bad)
         assert store.update_ids() == []
+
+
+def test_a_goal_trial_keeps_its_plan_and_the_cheapest_answers_its_query(tmp_path, grid):
+    rng = np.random.default_rng(5)
+    key = ExperienceKey.of("go1", grid)
+    path = tmp_path / "exp.db"
+
+    def plan(query: str, cost: float) -> StoredPlan:
+        return StoredPlan(query, cost, {"modes": [cost]}, bytes(range(256)) * 4)
+
+    with ExperienceStore(path) as store:
+        assert store.best_plan(key, "q") is None
+        store.record_trial(key, "run", {"index": 0, "reached_goal": True}, [attempt(rng)], plan("q", 5.0))
+        store.record_trial(key, "run", {"index": 1, "reached_goal": True}, [attempt(rng)], plan("q", 3.0))
+        store.record_trial(key, "run", {"index": 2, "reached_goal": True}, [attempt(rng)], plan("other", 1.0))
+        with pytest.raises(TrialExistsError):  # refused whole: neither its updates nor its plan are written
+            store.record_trial(key, "run", {"index": 1, "reached_goal": True}, [attempt(rng)], plan("q", 0.5))
+    with ExperienceStore(path) as store:
+        assert store.best_plan(key, "q") == StoredPlan("q", 3.0, {"modes": [3.0]}, bytes(range(256)) * 4, "run", 1)
+        assert store.best_plan(key, "other").cost == 1.0
+        assert store.best_plan(ExperienceKey("go1", "another grid"), "q") is None
+        assert len(store.updates(key)) == 3
+
+
+def test_a_version_1_store_gains_the_plans_table(tmp_path, grid):
+    path = tmp_path / "exp.db"
+    ExperienceStore(path).close()
+    db = sqlite3.connect(path)
+    db.execute("DROP TABLE plans")
+    db.execute("UPDATE meta SET value = '1' WHERE key = 'schema_version'")
+    db.commit()
+    db.close()
+    with ExperienceStore(path) as store:
+        assert store.schema_version == SCHEMA_VERSION == 2
+        key = ExperienceKey.of("go1", grid)
+        store.record_trial(key, "run", {"index": 0, "reached_goal": True}, [], StoredPlan("q", 1.0, {}, b"x"))
+        assert store.best_plan(key, "q").trial_index == 0
 
 
 def test_a_newer_schema_is_refused(tmp_path):

@@ -220,6 +220,22 @@ def test_a_force_on_the_swing_foot_fails_the_swing_force_check(robot, case1_grid
 
 
 @pytest.mark.slow
+def test_a_swing_foot_moving_before_lift_off_fails_the_foothold_check(robot, case1_grid, copy_of):
+    """In the support phase the swing foot bears weight: it must stand still until it lifts off."""
+    plan_dir = copy_of()
+    plan = read_plan(plan_dir)
+    swing_leg = plan.modes[1].family.swing_leg
+    start = int(plan.trajectory.segment_starts[1])
+    assert plan.trajectory.contact[start + 5, list(robot.legs).index(swing_leg)]  # still in its support phase
+    hip = list(robot.joint_names).index(f"{swing_leg}_hip_joint")
+    edit_trajectory(plan_dir, lambda a: a["joint_positions"].__setitem__((start + 5, hip),
+                                                                         a["joint_positions"][start + 5, hip] + 0.05))
+    report = check(robot, case1_grid, plan_dir)
+    assert FOOTHOLD in report.transitions[1].failed_checks
+    assert any("before it lifts off" in d for c, d in report.failures if c == FOOTHOLD)
+
+
+@pytest.mark.slow
 def test_a_broken_footfall_order_fails_the_mode_sequence_check(robot, case1_grid, copy_of):
     plan_dir = copy_of()
 

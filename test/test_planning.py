@@ -2,15 +2,18 @@
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 
 from rebar_planner.core.balance import polygon_centroid
 from rebar_planner.core.experience import Experience
 from rebar_planner.core.modes import Lead
-from rebar_planner.core.planning import GridPlanner
+from rebar_planner.core.planning import GridPlanner, plan_from_store
 from rebar_planner.core.search import load_search_parameters
 from rebar_planner.core.to.solve import TransitionSolver
+from rebar_planner.core.trajectory import WholeBodyTrajectory
 
 
 @pytest.fixture(scope="module")
@@ -62,3 +65,12 @@ def test_executed_lead_puts_each_landed_foot_where_the_to_landed_it(planner, lea
                 assert after.coparameter_of(leg) == before.coparameter_of(leg)
     with pytest.raises(ValueError, match="segments"):
         planner.executed_lead(short, segments[:1])
+
+    # What the store keeps of such a trial gives back the executed lead and the trajectory.
+    trial = SimpleNamespace(record=SimpleNamespace(path_cost=12.5), lead=short, segments=segments)
+    stored = planner.stored_plan(trial, use_torso_path=False)
+    assert stored.cost == 12.5 and stored.query == planner.plan_query(False) != planner.plan_query(True)
+    back, coms, trajectory = plan_from_store(stored)
+    assert back == executed and len(coms) == len(planner.nominal_coms())
+    joined = WholeBodyTrajectory.concatenate(segments)
+    assert np.array_equal(trajectory.base_pose, joined.base_pose) and trajectory.segment_starts == joined.segment_starts

@@ -51,8 +51,14 @@ def test_parameters_reject_unknown_solver_and_keys(tmp_path):
         TOParameters(solver="snopt")
     with pytest.raises(ValueError, match="bogus"):
         TOParameters.from_dict({"bogus": 1})
+    with pytest.raises(ValueError, match="support_knots"):
+        TOParameters(knots=10, support_knots=10)
+    with pytest.raises(ValueError, match="diagonal_margin_m"):
+        TOParameters(support_knots=0)  # the default margin needs a support phase to cross the diagonal
+    with pytest.raises(ValueError, match="min_stance_force_n"):
+        TOParameters(min_stance_force_n=-1.0)
     path = tmp_path / "to.yaml"
-    path.write_text("/**:\n  ros__parameters:\n    knots: 20\n    service_name: x\n")
+    path.write_text("/**:\n  ros__parameters:\n    knots: 20\n    support_knots: 5\n    service_name: x\n")
     params = TOParameters.from_yaml(path)
     assert params.knots == 20 and math.isclose(params.dt_s, 0.025)
 
@@ -172,7 +178,7 @@ def test_assembled_constraint_jacobian_matches_casadi_differentiation(robot, mon
     from rebar_planner.core.to.transcription import TransitionProblem
 
     monkeypatch.setenv("REBAR_TO_NO_COMPILE", "1")  # the assembly is the same on compiled functions
-    problem = TransitionProblem(robot, TOParameters(knots=3))
+    problem = TransitionProblem(robot, TOParameters(knots=3, support_knots=1))
     nlp = problem.nlp
     reference = cs.Function("reference", [nlp["x"], nlp["p"]], [nlp["g"], cs.jacobian(nlp["g"], nlp["x"])])
     assembled = problem.constraint_jacobian()
@@ -192,7 +198,7 @@ def test_exact_hessian_matches_casadi_differentiation(robot, monkeypatch):
 
     from rebar_planner.core.to.transcription import TransitionProblem
 
-    params = TOParameters(knots=3)
+    params = TOParameters(knots=3, support_knots=1)
     compiled = TransitionProblem(robot, params)
     monkeypatch.setenv("REBAR_TO_NO_COMPILE", "1")
     interpreted = TransitionProblem(robot, params)
@@ -265,12 +271,29 @@ def test_case1_transitions_pass_the_checker(robot, grid, solver, chained):
 
 
 @pytest.mark.slow
+def test_a_transition_opens_with_its_swing_foot_down_and_keeps_every_stance_foot_loaded(robot, solver, chained):
+    """The support phase: the swing foot stands still and bears weight for ``support_knots``, then
+    lifts off; every stance foot carries at least ``min_stance_force_n`` throughout."""
+    p, legs = solver.params, list(robot.legs)
+    for source, _, result in chained:
+        traj = result.trajectory
+        swing = legs.index(source.family.swing_leg)
+        stance = [legs.index(leg) for leg in source.family.stance_legs]
+        assert traj.contact[:p.support_knots, swing].all() and not traj.contact[p.support_knots:-1, swing].any()
+        assert traj.contact_forces[0, swing, 2] > 1.0
+        assert np.abs(traj.contact_forces[p.support_knots:-1, swing]).max() <= 1e-9
+        held = traj.foot_positions[:p.support_knots + 1, swing]
+        assert np.abs(held - held[0]).max() <= 1e-6
+        assert traj.contact_forces[:-1, stance, 2].min() >= p.min_stance_force_n - 1e-6
+
+
+@pytest.mark.slow
 def test_checker_catches_a_tampered_solution(robot, grid, solver, chained):
     source, destination, result = chained[0]
     traj = dataclasses.replace(result.trajectory, contact_forces=result.trajectory.contact_forces.copy(),
                                joint_positions=result.trajectory.joint_positions.copy())
     swing = list(robot.legs).index(source.family.swing_leg)
-    traj.contact_forces[10, swing, 2] = 5.0
+    traj.contact_forces[solver.params.support_knots + 10, swing, 2] = 5.0  # in flight
     report = check_transition(robot, grid, source, destination, traj, result.landing_coparameter,
                               solver.params.friction_coefficient)
     assert not report.ok and any("swing foot carries" in f for f in report.failures)

@@ -8,6 +8,8 @@
     reachability_cache_dir: ""    # "" -> ~/.cache/rebar_planner
     plan_timeout: 600.0           # s, PlanTraversal budget when the request gives 0
     plan_attempts: 3              # trials one PlanTraversal may run
+    plan_transition_attempts: 3   # TO solves (fresh seeds) a PlanTraversal tries per transition; accumulation: 1
+    reuse_stored_plans: true      # answer with the best plan a trial took to the same goal; false: always re-plan
     solver: ""                    # TO method asked of the servers: sqp, ipopt, fatrop; "" = theirs
     server_discovery_timeout: 30.0  # s to wait for a SolveTransition server
     transition_timeout: 300.0     # s, one SolveTransition call

@@ -8,6 +8,11 @@
     hessian: exact                   # exact | gauss-newton (drops constraint curvature: stalls on hard steps)
     horizon_s: 0.5                   # T
     knots: 50                        # N
+    support_knots: 15                # first knots of a transition with the swing foot still down and bearing weight
+    body_blend_knots: 0              # x_des moves the body to its destination pose over this many knots (0: all)
+    min_stance_force_n: 10.0         # every stance foot carries at least this (N): the CoP stays off the edges
+    diagonal_margin_m: 0.02          # at a diagonal switch x_des stops this far inside the stance from the diagonal
+    max_base_tilt_rad: 0.25          # base roll and pitch bound at every knot
     max_iterations: 250              # in all, over every attempt and clearance round
     attempts: 3                      # sampled target configurations tried before giving up
     attempt_iterations: 60           # budget of each attempt but the last

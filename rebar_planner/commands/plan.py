@@ -69,11 +69,7 @@ def run(args: argparse.Namespace) -> int:
     document = plan_document(response)
     (args.out / "plan.json").write_text(json.dumps(document, indent=2))
     trajectory = trajectory_from_msg(response.trajectory)
-    np.savez(args.out / "trajectory.npz", time_s=trajectory.time_s, base_pose=trajectory.base_pose,
-             joint_positions=trajectory.joint_positions, momentum=trajectory.momentum,
-             joint_velocities=trajectory.joint_velocities, contact_forces=trajectory.contact_forces,
-             foot_positions=trajectory.foot_positions, contact=trajectory.contact,
-             segment_starts=np.asarray(trajectory.segment_starts), joint_names=np.asarray(trajectory.joint_names))
+    trajectory.save_npz(args.out / "trajectory.npz")
     footholds = [(f["leg"], np.array(f["position_m"])) for m in document["modes"] for f in m["stance"]]
     save_top_view(grid, args.out / "plan.png", torso_path=trajectory.base_pose[:, :2], footholds=footholds,
                   title=f"{grid.name}: plan of {len(document['modes'])} modes")

@@ -30,7 +30,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from rebar_planner.core.experience import Experience, read_ros_parameters
-from rebar_planner.core.experience_store import ExperienceKey, ExperienceStore
+from rebar_planner.core.experience_store import ExperienceKey, ExperienceStore, StoredPlan
 from rebar_planner.core.grid import RebarGrid
 from rebar_planner.core.modes import Lead, Mode, ModeFamily
 from rebar_planner.core.trajectory import WholeBodyTrajectory
@@ -196,14 +196,16 @@ class ExperienceAccumulator:
     ``ExperienceStore.load``); it is updated only after a trial is committed, so memory and
     store never disagree. An exception from ``search`` other than ValueError, or from
     ``solve_transition``, is an infrastructure fault: it propagates and the unfinished
-    trial is not committed (a resumed run repeats it from scratch).
+    trial is not committed (a resumed run repeats it from scratch). ``plan_of`` turns a trial
+    that reached the goal into the ``StoredPlan`` committed with it.
     """
 
     def __init__(self, grid: RebarGrid, experience: Experience, search: LeadSearch,
                  solve_transition: TransitionSolver, params: AccumulateParameters | None = None,
                  store: ExperienceStore | None = None, key: ExperienceKey | None = None,
                  initial_state: Any = None, on_trial: Callable[[TrialRecord], None] | None = None,
-                 should_stop: Callable[[], bool] | None = None) -> None:
+                 should_stop: Callable[[], bool] | None = None,
+                 plan_of: Callable[[Trial], StoredPlan] | None = None) -> None:
         if (store is None) != (key is None):
             raise ValueError("an experience store needs its key (robot, grid fingerprint), and a key its store")
         if key is not None and key.grid != grid.fingerprint():
@@ -222,6 +224,7 @@ class ExperienceAccumulator:
         self.initial_state = initial_state
         self.on_trial = on_trial or (lambda record: None)
         self.should_stop = should_stop or (lambda: False)
+        self.plan_of = plan_of
 
     def next_index(self) -> int:
         """The next trial's index: one past the last committed trial of this run (0 without a store)."""
@@ -300,7 +303,8 @@ class ExperienceAccumulator:
     def _commit(self, trial: Trial) -> Trial:
         """Persist the record with its attempts (one transaction), then learn and report."""
         if self.store is not None:
-            self.store.record_trial(self.key, self.params.run_name, trial.record.to_json(), trial.attempts)
+            plan = self.plan_of(trial) if self.plan_of is not None and trial.record.reached_goal else None
+            self.store.record_trial(self.key, self.params.run_name, trial.record.to_json(), trial.attempts, plan)
         for source, destination, cost in trial.attempts:
             self.experience.update(source, destination, cost)
         self.on_trial(trial.record)

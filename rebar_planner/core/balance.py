@@ -51,13 +51,16 @@ def polygon_centroid(polygon: np.ndarray) -> tuple[np.ndarray, float]:
     return centroid, area
 
 
-def balance_point(support_now: np.ndarray, shared_feet: np.ndarray, landing: np.ndarray) -> np.ndarray:
+def balance_point(support_now: np.ndarray, shared_feet: np.ndarray, landing: np.ndarray,
+                  diagonal_margin_m: float = 0.0) -> np.ndarray:
     """CoM ground point (2,), m, balanced on the stance ``support_now`` (3, 2 or 3) and on the next
     stance: the two ``shared_feet`` (2, 2 or 3) of both plus the ``landing`` foot.
 
     The overlap's centroid when the triangles overlap; when they only share their common
     edge (the landing foot and the next swing foot lie on opposite sides of it, a diagonal
-    switch in a crawl) no point balances on both, and the CoM waits on the edge's midpoint.
+    switch in a crawl) no point balances on both: the CoM waits ``diagonal_margin_m`` inside
+    ``support_now`` from the edge's midpoint (0: on it), and the next transition's support
+    phase, with all four feet down, carries it across.
     """
     now = np.asarray(support_now, float)[:, :2]
     shared = np.asarray(shared_feet, float)[:, :2]
@@ -67,4 +70,12 @@ def balance_point(support_now: np.ndarray, shared_feet: np.ndarray, landing: np.
         centroid, area = polygon_centroid(overlap)
         if area > 1e-6:
             return centroid
-    return shared.mean(axis=0)
+    midpoint = shared.mean(axis=0)
+    edge = shared[1] - shared[0]
+    normal = np.array([-edge[1], edge[0]]) / max(float(np.linalg.norm(edge)), 1e-12)
+    offsets = (now - midpoint) @ normal
+    third = int(np.argmax(np.abs(offsets)))  # the stance foot off the shared edge
+    if abs(offsets[third]) <= 1e-9 or diagonal_margin_m <= 0.0:
+        return midpoint
+    fraction = min(0.5, diagonal_margin_m / abs(offsets[third]))
+    return midpoint + fraction * (now[third] - midpoint)

@@ -5,7 +5,9 @@ the grid fingerprint (``RebarGrid.fingerprint()``). The store keeps the raw atte
 two modes and the cost J, NULL for +inf) and rebuilds the in-memory ``Experience`` by
 replaying them in order, so a change of penalty parameters applies to old experience too.
 Trial records of the accumulation loop are append-only and unique per robot, grid, run
-name and trial index, which makes accumulation resumable. The database runs in WAL mode
+name and trial index, which makes accumulation resumable. A trial that reached the goal can
+keep its plan (the lead and its whole-body trajectory) in the same transaction, so that a
+planning request answers with it instead of solving every transition again. The database runs in WAL mode
 with one transaction per update (or per trial with its updates): a crash loses nothing
 that was committed.
 """
@@ -30,7 +32,7 @@ from rebar_planner.core.experience import Experience, ExperienceParameters, mode
 from rebar_planner.core.grid import RebarGrid
 from rebar_planner.core.modes import Mode
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2  # 2: the plans table
 EXPORT_FORMAT = "rebar_planner.experience"
 
 _SCHEMA = """
@@ -54,6 +56,18 @@ CREATE TABLE IF NOT EXISTS trials (
     record TEXT NOT NULL, created_unix_s REAL NOT NULL,
     UNIQUE (robot, grid, run, trial_index),
     FOREIGN KEY (robot, grid) REFERENCES scopes (robot, grid));
+CREATE TABLE IF NOT EXISTS plans (
+    id INTEGER PRIMARY KEY AUTOINCREMENT,
+    robot TEXT NOT NULL, grid TEXT NOT NULL,
+    query TEXT NOT NULL,       -- the request it answers (the caller's canonical JSON: start, goal, ...)
+    run TEXT NOT NULL, trial_index INTEGER NOT NULL,
+    cost REAL NOT NULL,        -- path cost, the sum of its transitions' J
+    lead TEXT NOT NULL,        -- JSON, the caller's form
+    trajectory BLOB NOT NULL,  -- WholeBodyTrajectory.save_npz bytes
+    created_unix_s REAL NOT NULL,
+    UNIQUE (robot, grid, run, trial_index),
+    FOREIGN KEY (robot, grid) REFERENCES scopes (robot, grid));
+CREATE INDEX IF NOT EXISTS plans_by_query ON plans (robot, grid, query, cost);
 CREATE TRIGGER IF NOT EXISTS trials_no_update BEFORE UPDATE ON trials
     BEGIN SELECT RAISE(ABORT, 'trial records are append-only'); END;
 CREATE TRIGGER IF NOT EXISTS trials_no_delete BEFORE DELETE ON trials
@@ -103,6 +117,18 @@ def _cost_to_sql(cost: float) -> float | None:
 
 def _cost_from_sql(value: float | None) -> float:
     return math.inf if value is None else float(value)
+
+
+@dataclass(frozen=True)
+class StoredPlan:
+    """A plan that reached the goal in a trial, kept so that planning can answer without re-solving."""
+
+    query: str  # the request it answers: the caller's canonical JSON (start, goal, torso-path use)
+    cost: float  # path cost, the sum of its transitions' J
+    lead: dict[str, Any]  # the executed lead, JSON-ready, in the caller's form
+    trajectory: bytes  # WholeBodyTrajectory.save_npz bytes
+    run: str = ""
+    trial_index: int = -1
 
 
 class ExperienceStore:
@@ -158,7 +184,8 @@ class ExperienceStore:
             elif int(row[0]) > SCHEMA_VERSION:
                 raise ExperienceStoreError(f"{self.path}: schema version {row[0]} is newer than this program's "
                                            f"{SCHEMA_VERSION}")
-            # Older versions would be migrated here, one step per version.
+            elif int(row[0]) < SCHEMA_VERSION:  # 1 -> 2 only adds the plans table, created above
+                db.execute("UPDATE meta SET value = ? WHERE key = 'schema_version'", (str(SCHEMA_VERSION),))
 
     @property
     def schema_version(self) -> int:
@@ -190,8 +217,8 @@ class ExperienceStore:
             return self._insert_update(db, key, source, destination, cost, None, None)
 
     def record_trial(self, key: ExperienceKey, run: str, record: dict[str, Any],
-                     attempts: Iterable[tuple[Mode, Mode, float]]) -> list[int]:
-        """Commit a trial record together with its attempts, in one transaction.
+                     attempts: Iterable[tuple[Mode, Mode, float]], plan: StoredPlan | None = None) -> list[int]:
+        """Commit a trial record together with its attempts and, if given, its plan, in one transaction.
 
         ``record["index"]`` is the trial index; a second commit of the same index raises
         ``TrialExistsError`` and writes nothing. Returns the attempts' update ids.
@@ -203,6 +230,11 @@ class ExperienceStore:
                 db.execute("INSERT INTO trials (robot, grid, run, trial_index, record, created_unix_s) "
                            "VALUES (?, ?, ?, ?, ?, ?)",
                            (key.robot, key.grid, run, index, json.dumps(record, allow_nan=False), time.time()))
+                if plan is not None:
+                    db.execute("INSERT INTO plans (robot, grid, query, run, trial_index, cost, lead, trajectory, "
+                               "created_unix_s) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                               (key.robot, key.grid, plan.query, run, index, float(plan.cost),
+                                json.dumps(plan.lead, allow_nan=False), sqlite3.Binary(plan.trajectory), time.time()))
                 return [self._insert_update(db, key, s, d, c, run, index) for s, d, c in attempts]
         except sqlite3.IntegrityError as exc:
             if "UNIQUE" in str(exc):
@@ -242,6 +274,16 @@ class ExperienceStore:
         rows = self._query("SELECT record FROM trials WHERE robot = ? AND grid = ? AND run = ? "
                                 "ORDER BY trial_index", (key.robot, key.grid, run))
         return [json.loads(r[0]) for r in rows]
+
+    def best_plan(self, key: ExperienceKey, query: str) -> StoredPlan | None:
+        """The lowest-cost stored plan that answers ``query`` (None: no trial has reached that goal)."""
+        rows = self._query("SELECT query, cost, lead, trajectory, run, trial_index FROM plans "
+                           "WHERE robot = ? AND grid = ? AND query = ? ORDER BY cost, id LIMIT 1",
+                           (key.robot, key.grid, query))
+        if not rows:
+            return None
+        q, cost, lead, trajectory, run, index = rows[0]
+        return StoredPlan(q, float(cost), json.loads(lead), bytes(trajectory), run, int(index))
 
     def next_trial_index(self, key: ExperienceKey, run: str) -> int:
         """The index a resumed run continues at: one past the last committed trial (0 for a new run)."""

@@ -12,14 +12,16 @@ knots ``segment_starts[i] .. segment_starts[i+1]``) it checks:
   also not slide (displacement over the transition). plan.json's own foothold points must
   lie on their bars at their coparameters.
 - ``clearance``: every foot sphere keeps a coal signed distance >= 0 (up to the NLP's
-  constraint tolerance) to every obstacle at every knot, and the swing foot to every bar, its
-  landing bar too until the knot where it touches down.
+  constraint tolerance) to every obstacle at every knot, and the swing foot to every bar from
+  lift-off, its landing bar too until the knot where it touches down.
 - ``mode_sequence``: consecutive modes follow the footfall sequence and core/modes.py's
   semantics (the swing foot lands, the next swing foot was in stance, the other feet stay
-  on the same bars at the same coparameters), and the trajectory's contact flags match.
+  on the same bars at the same coparameters), and the trajectory's contact flags match: the
+  stance feet, and the swing foot through the support phase a transition may open with.
 - ``dynamics``: the explicit-Euler defect of the centroidal dynamics (eq. 10) per step.
-- ``friction_cone`` and ``swing_force``: ``||f_t|| <= mu f_z``, ``f_z >= 0`` on stance feet,
-  zero force on the swing foot, on every knot whose input the file holds.
+- ``friction_cone`` and ``swing_force``: ``||f_t|| <= mu f_z``, ``f_z >= 0`` on the feet in
+  contact, zero force on the swing foot from lift-off, on every knot whose input the file
+  holds; in the support phase the swing foot does not slide either.
 
 At the knot two transitions share, the trajectory holds the later transition's inputs
 (``WholeBodyTrajectory.concatenate``), so every step of every transition is checked.
@@ -38,7 +40,7 @@ import numpy as np
 from rebar_planner.core.grid import Bar, RebarGrid
 from rebar_planner.core.modes import LEGS, Foothold, Mode, ModeFamily
 from rebar_planner.core.robot import RobotModel
-from rebar_planner.core.to.check import dynamics_defect
+from rebar_planner.core.to.check import dynamics_defect, support_knots
 from rebar_planner.core.to.clearance import bar_body
 from rebar_planner.core.trajectory import WholeBodyTrajectory
 
@@ -354,9 +356,11 @@ def _check_transition(index: int, source: Mode, destination: Mode, trajectory: W
 
     input_knots = range(start, end)  # knots whose inputs (forces, joint velocities) are this transition's
     check.steps_checked = len(input_knots)
-    expected_contact = np.zeros(4, dtype=bool)
-    expected_contact[list(stance)] = True
-    wrong_flags = [k for k in input_knots if not np.array_equal(trajectory.contact[k], expected_contact)]
+    lift_off = start + support_knots(trajectory.contact[start:end], swing)  # the swing foot stands until here
+    expected_contact = np.zeros((end - start, 4), dtype=bool)
+    expected_contact[:, list(stance)] = True
+    expected_contact[:lift_off - start, swing] = True
+    wrong_flags = [k for k in input_knots if not np.array_equal(trajectory.contact[k], expected_contact[k - start])]
     if wrong_flags:
         check.fail(SEQUENCE, f"contact flags at knots {wrong_flags[:5]} are not mode {index}'s stance "
                              f"{list(source.family.stance_legs)}")
@@ -370,6 +374,10 @@ def _check_transition(index: int, source: Mode, destination: Mode, trajectory: W
             check.fail(FOOTHOLD, f"stance foot {legs[leg]} is {1e3 * max(errors):.3f} mm off bar {bar.id}")
         if slide > tol.foothold_m:
             check.fail(FOOTHOLD, f"stance foot {legs[leg]} slides {1e3 * slide:.3f} mm along bar {bar.id}")
+    support_slide = float(np.linalg.norm(feet[start:lift_off + 1, swing] - feet[start, swing], axis=1).max())
+    check.foothold_error_m = max(check.foothold_error_m, support_slide)
+    if support_slide > tol.foothold_m:
+        check.fail(FOOTHOLD, f"swing foot {swing_leg} slides {1e3 * support_slide:.3f} mm before it lifts off")
     if landing_bar_id >= 0:
         landing_bar = grid.bar(landing_bar_id)
         landing_error = foothold_error_m(feet[end, swing], landing_bar, radius)
@@ -385,9 +393,10 @@ def _check_transition(index: int, source: Mode, destination: Mode, trajectory: W
         for leg in range(4):
             check.min_obstacle_clearance_m = min(check.min_obstacle_clearance_m,
                                                  grid.obstacle_clearance(feet[k, leg], radius))
-        check.min_bar_clearance_m = min(check.min_bar_clearance_m,
-                                        bars.min_distance(feet[k, swing], radius,
-                                                          {landing_bar_id} if k == end else set()))
+        if k > lift_off:  # before, it stands on its lift-off bar
+            check.min_bar_clearance_m = min(check.min_bar_clearance_m,
+                                            bars.min_distance(feet[k, swing], radius,
+                                                              {landing_bar_id} if k == end else set()))
     if check.min_obstacle_clearance_m < -tol.obstacle_clearance_m:
         check.fail(CLEARANCE, f"a foot penetrates an obstacle by {1e3 * -check.min_obstacle_clearance_m:.3f} mm")
     if check.min_bar_clearance_m < -tol.bar_clearance_m:
@@ -398,10 +407,11 @@ def _check_transition(index: int, source: Mode, destination: Mode, trajectory: W
     contacts = feet - np.array([0.0, 0.0, radius])  # sphere bottoms: where the forces act
     for k in input_knots:
         f = trajectory.contact_forces[k]
-        for leg in stance:
+        for leg in [*stance, swing] if k < lift_off else stance:
             tangential = float(np.hypot(f[leg, 0], f[leg, 1]))
             check.friction_violation_n = max(check.friction_violation_n, tangential - mu * f[leg, 2], -f[leg, 2])
-        check.swing_force_n = max(check.swing_force_n, float(np.abs(f[swing]).max()))
+        if k >= lift_off:
+            check.swing_force_n = max(check.swing_force_n, float(np.abs(f[swing]).max()))
         check.dynamics_residual = max(check.dynamics_residual, dynamics_defect(
             robot, qs[k], qs[k + 1], trajectory.momentum[k], trajectory.momentum[k + 1], f,
             trajectory.joint_velocities[k], contacts[k], float(dt[k]), gravity_mps2))

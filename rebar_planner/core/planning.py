@@ -8,13 +8,17 @@ foot along its bar, so later modes take the coparameters of the state they start
 
 from __future__ import annotations
 
+import io
+import json
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from rebar_planner.core.accumulate import EdgeWeight, TransitionOutcome, TransitionSolver
+from rebar_planner.core.accumulate import EdgeWeight, TransitionOutcome, TransitionSolver, Trial
 from rebar_planner.core.balance import polygon_centroid
+from rebar_planner.core.experience import mode_from_dict, mode_to_dict
+from rebar_planner.core.experience_store import StoredPlan
 from rebar_planner.core.grid import Pose2D, RebarGrid
 from rebar_planner.core.mode_graph import ModeGraph
 from rebar_planner.core.modes import Foothold, Lead, Mode
@@ -22,6 +26,7 @@ from rebar_planner.core.projection import ProjectionParameters, project_to_conta
 from rebar_planner.core.reachability import ReachabilityModel
 from rebar_planner.core.robot import RobotModel
 from rebar_planner.core.search import DiscretePlannerParameters, SearchResult, search_lead
+from rebar_planner.core.trajectory import WholeBodyTrajectory
 
 
 class StartStateError(ValueError):
@@ -122,6 +127,25 @@ class GridPlanner:
                 measured.coparameter_of(leg) if leg == landed else previous[leg] for leg in mode.family.stance_legs)))
         return Lead(lead.start_footholds, tuple(modes), lead.cost)
 
+    def plan_query(self, use_torso_path: bool) -> str:
+        """Which planning request a stored plan answers: start and goal poses (mm, mrad) and torso-path use."""
+        start, goal = self.start_pose or self.grid.start, self.goal_pose or self.grid.goal
+        return json.dumps({"start": [round(start.x, 3), round(start.y, 3), round(start.yaw, 3)],
+                           "goal": [round(goal.x, 3), round(goal.y, 3), round(goal.yaw, 3)],
+                           "torso_path": bool(use_torso_path)}, sort_keys=True)
+
+    def stored_plan(self, trial: Trial, use_torso_path: bool) -> StoredPlan:
+        """What the experience store keeps of a trial that reached the goal (call right after its search)."""
+        lead = self.executed_lead(trial.lead, trial.segments)
+        document = {"cost": float(lead.cost),
+                    "start_footholds": [[f.leg, int(f.bar_id), float(f.coparameter)] for f in lead.start_footholds],
+                    "modes": [mode_to_dict(m) for m in lead.modes],
+                    "nominal_coms": [np.asarray(c, dtype=float).tolist() for c in self.nominal_coms()]}
+        buffer = io.BytesIO()
+        WholeBodyTrajectory.concatenate(trial.segments).save_npz(buffer)
+        return StoredPlan(self.plan_query(use_torso_path), float(trial.record.path_cost), document,
+                          buffer.getvalue())
+
     def consistent_solver(self, solve: TransitionSolver) -> TransitionSolver:
         """Wrap a solver so each request's stance coparameters match the state it starts from."""
         def solve_aligned(source: Mode, destination: Mode, state: np.ndarray | None) -> TransitionOutcome:
@@ -138,3 +162,12 @@ class GridPlanner:
 def default_experience_db() -> Path:
     """Where experience lives unless told otherwise (survives restarts)."""
     return Path("~/.local/share/rebar_planner/experience.sqlite").expanduser()
+
+
+def plan_from_store(stored: StoredPlan) -> tuple[Lead, list[np.ndarray], WholeBodyTrajectory]:
+    """The lead, its modes' nominal CoMs (m) and the trajectory of a stored plan."""
+    document = stored.lead
+    lead = Lead(tuple(Foothold(str(leg), int(bar), float(chi)) for leg, bar, chi in document["start_footholds"]),
+                tuple(mode_from_dict(m) for m in document["modes"]), float(document["cost"]))
+    coms = [np.asarray(c, dtype=float) for c in document.get("nominal_coms", [])]
+    return lead, coms, WholeBodyTrajectory.load_npz(io.BytesIO(stored.trajectory))

@@ -8,8 +8,13 @@ forces (N) and foot positions (m) are per leg in the order FL, FR, RL, RR.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
+from typing import BinaryIO
 
 import numpy as np
+
+ARRAYS = ("time_s", "base_pose", "joint_positions", "momentum", "joint_velocities", "contact_forces",
+          "foot_positions", "contact")
 
 
 @dataclass
@@ -41,6 +46,19 @@ class WholeBodyTrajectory:
     @property
     def duration_s(self) -> float:
         return float(self.time_s[-1] - self.time_s[0]) if self.knots else 0.0
+
+    def save_npz(self, file: str | Path | BinaryIO) -> None:
+        """Write every array, the joint names and the segment starts (``np.savez``, to a path or binary file)."""
+        np.savez(file, **{name: getattr(self, name) for name in ARRAYS}, joint_names=np.array(self.joint_names),
+                 segment_starts=np.array(self.segment_starts))
+
+    @classmethod
+    def load_npz(cls, file: str | Path | BinaryIO) -> WholeBodyTrajectory:
+        """Read what ``save_npz`` wrote."""
+        with np.load(file, allow_pickle=False) as data:
+            return cls(**{name: np.array(data[name]) for name in ARRAYS},
+                       joint_names=[str(n) for n in data["joint_names"]],
+                       segment_starts=[int(s) for s in data["segment_starts"]])
 
     @staticmethod
     def concatenate(parts: list[WholeBodyTrajectory]) -> WholeBodyTrajectory:

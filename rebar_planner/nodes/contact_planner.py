@@ -39,7 +39,7 @@ from rebar_planner.core.accumulate import (
 from rebar_planner.core.experience import ExperienceParameters
 from rebar_planner.core.experience_store import ExperienceKey, ExperienceStore
 from rebar_planner.core.grid import GridError, Pose2D, RebarGrid
-from rebar_planner.core.planning import GridPlanner, StartStateError, default_experience_db
+from rebar_planner.core.planning import GridPlanner, StartStateError, default_experience_db, plan_from_store
 from rebar_planner.core.reachability import load_or_fit_reachability
 from rebar_planner.core.robot import RobotModel
 from rebar_planner.core.search import load_search_parameters
@@ -79,6 +79,12 @@ class ContactPlannerNode(Node):
         p("reachability_cache_dir", "")
         p("plan_timeout", 600.0)  # s, default PlanTraversal budget
         p("plan_attempts", 3)  # trials a PlanTraversal may run before it reports the failure
+        # TO solves (fresh seeds) a PlanTraversal tries per transition before its trial fails; accumulation
+        # trials end at the first failed solve, as in the paper.
+        p("plan_transition_attempts", 3)
+        # A PlanTraversal answers with the lowest-cost plan an earlier trial took to the same goal (from the
+        # same start, with the same torso-path use) when the store holds one; false: it always re-plans.
+        p("reuse_stored_plans", True)
         p("solver", "")  # TO method requested from the servers; "" = theirs
         p("server_discovery_timeout", 30.0)  # s
         p("transition_timeout", 300.0)  # s, one SolveTransition call
@@ -153,7 +159,8 @@ class ContactPlannerNode(Node):
     # ------------------------------------------------------------------ shared trial machinery
 
     def _accumulator(self, grid: RebarGrid, planner: GridPlanner, torso_path: np.ndarray | None,
-                     use_torso_path: bool, run_name: str, seed: int, on_trial, should_stop) -> ExperienceAccumulator:
+                     use_torso_path: bool, run_name: str, seed: int, on_trial, should_stop,
+                     transition_attempts: int = 1) -> ExperienceAccumulator:
         key = ExperienceKey.of(self.robot.config.name, grid)
         experience = self.store.load(grid, self.robot.config.name, self.experience_params,
                                      self.robot.nominal_foot_offsets)
@@ -163,17 +170,24 @@ class ContactPlannerNode(Node):
         def first_state_then(source, destination, state):
             if state is None:  # the lead's first transition starts standing on its start footholds
                 state = planner.start_state(planner.last_search.lead)
-            return solve(source, destination, state)
+            outcome = solve(source, destination, state)
+            for _ in range(transition_attempts - 1):  # each request draws fresh seeds
+                if outcome.success or should_stop():
+                    break
+                outcome = solve(source, destination, state)
+            return outcome
 
         def report(record: TrialRecord) -> None:
             self._publish_lead(grid, planner, use_torso_path and torso_path is not None)
             self._report_pub.publish(trial_report_msg(record))
             on_trial(record)
 
+        guided = use_torso_path and torso_path is not None
         return ExperienceAccumulator(
             grid, experience, planner.lead_search(torso_path), first_state_then,
             AccumulateParameters(cost_max=self.cost_max, use_torso_path=use_torso_path, run_name=run_name),
-            store=self.store, key=key, on_trial=report, should_stop=should_stop)
+            store=self.store, key=key, on_trial=report, should_stop=should_stop,
+            plan_of=lambda trial: planner.stored_plan(trial, guided))
 
     def _publish_lead(self, grid: RebarGrid, planner: GridPlanner, used_torso_path: bool,
                       lead=None) -> ContactPlan | None:
@@ -182,10 +196,14 @@ class ContactPlannerNode(Node):
         if result is None:
             return None
         msg = lead_to_msg(lead or result.lead, grid, planner.nominal_coms())
-        msg.header.stamp = self.get_clock().now().to_msg()
         msg.search_time = result.statistics.time_s
         msg.expanded_nodes = result.statistics.expanded_nodes
         msg.used_torso_path = used_torso_path
+        return self._publish_plan(msg, grid)
+
+    def _publish_plan(self, msg: ContactPlan, grid: RebarGrid) -> ContactPlan:
+        """Stamp ``msg`` and publish it on /contact_plan (latched) with its markers."""
+        msg.header.stamp = self.get_clock().now().to_msg()
         self._plan_pub.publish(msg)
         self._markers_pub.publish(foothold_markers(msg, grid.frame_id))
         return msg
@@ -299,10 +317,21 @@ class ContactPlannerNode(Node):
         elif request.use_torso_path and torso_path is None:
             response.status, response.message = PlanTraversal.Response.NO_GRID, "no torso path on /torso_path yet"
             return response
+        guided = request.use_torso_path and torso_path is not None
+        stored = self.store.best_plan(key, planner.plan_query(guided)) \
+            if self.get_parameter("reuse_stored_plans").value else None
+        if stored is not None:
+            lead, coms, trajectory = plan_from_store(stored)
+            msg = lead_to_msg(lead, grid, coms)
+            msg.used_torso_path = guided
+            return self._respond(response, grid, self._publish_plan(msg, grid), trajectory,
+                                 f"stored plan of trial {stored.trial_index} (run '{stored.run}'): "
+                                 f"{len(lead.modes)} modes, cost {stored.cost:.4g}")
         budget = request.timeout or self.get_parameter("plan_timeout").value
         deadline = started + budget
         accumulator = self._accumulator(grid, planner, torso_path, request.use_torso_path, "plan", 0,
-                                        lambda record: None, lambda: time.monotonic() > deadline)
+                                        lambda record: None, lambda: time.monotonic() > deadline,
+                                        max(1, int(self.get_parameter("plan_transition_attempts").value)))
         last = "no attempt"
         try:
             for _ in range(max(1, int(self.get_parameter("plan_attempts").value))):
@@ -325,12 +354,16 @@ class ContactPlannerNode(Node):
 
     def _planned(self, response, grid: RebarGrid, planner: GridPlanner, trial, used_torso_path: bool):
         plan = self._publish_lead(grid, planner, used_torso_path, planner.executed_lead(trial.lead, trial.segments))
-        trajectory = trajectory_to_msg(CoreTrajectory.concatenate(trial.segments), grid.frame_id)
-        trajectory.header.stamp = plan.header.stamp
-        self._trajectory_pub.publish(trajectory)
-        response.success, response.status = True, PlanTraversal.Response.OK
-        response.message = f"planned {len(trial.lead.modes)} modes, cost {trial.record.path_cost:.4g}"
-        response.plan, response.trajectory = plan, trajectory
+        return self._respond(response, grid, plan, CoreTrajectory.concatenate(trial.segments),
+                             f"planned {len(trial.lead.modes)} modes, cost {trial.record.path_cost:.4g}")
+
+    def _respond(self, response, grid: RebarGrid, plan: ContactPlan, trajectory: CoreTrajectory, message: str):
+        """Publish the plan (latched) and its trajectory, and fill the successful response."""
+        msg = trajectory_to_msg(trajectory, grid.frame_id)
+        msg.header.stamp = plan.header.stamp
+        self._trajectory_pub.publish(msg)
+        response.success, response.status, response.message = True, PlanTraversal.Response.OK, message
+        response.plan, response.trajectory = plan, msg
         return response
 
 

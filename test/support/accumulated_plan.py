@@ -2,7 +2,7 @@
 
 The same core pieces the contact_planner node runs (GridPlanner's lead search, TransitionSolver,
 ExperienceAccumulator), in one process and without a store; TO seeds ``1000 * seed + n``. It
-wrote test/data/plans/case1_seed<S> (S = 0, 4):
+wrote test/data/plans/case1_seed<S> (S = 0, 3):
 
     .venv/bin/python -m test.support.accumulated_plan --grid case1 --seed S --out test/data/plans/case1_seedS
 """

@@ -67,31 +67,37 @@ def check_transition(robot: RobotModel, grid: RebarGrid, source: Mode, destinati
     landing_bar = grid.bar(destination.family.bar_of(source.family.swing_leg))
     landing_target = robot.foot_target_above_bar(landing_bar.point_at(landing_coparameter), landing_bar.diameter_m)
     K = trajectory.knots
+    support = support_knots(trajectory.contact, swing)
     dt = np.diff(trajectory.time_s)
     qs = np.hstack([trajectory.base_pose, trajectory.joint_positions])
     radius = robot.config.foot_radius_m
     bars = [bar_body(grid, bar.id) for bar in grid.bars]
     contact_offset = np.array([0.0, 0.0, radius])
+    lift_off = robot.foot_positions(qs[0])[swing]
     for k in range(K):
         q = qs[k]
         feet = robot.foot_positions(q)
         for leg in stance:
             report.foothold_error_m = max(report.foothold_error_m, float(np.linalg.norm(feet[leg] - targets[leg])))
         foot = feet[swing]
-        clearance = grid.obstacle_clearance(foot, radius)
-        for body in bars:  # the landing bar too, but where the foot touches down on it
-            if k < K - 1 or body.bar_id != landing_bar.id:
-                clearance = min(clearance, sphere_distance(foot, radius, body)[0])
-        report.min_clearance_m = min(report.min_clearance_m, clearance)
+        if k <= support:  # the support phase: the swing foot stands on its lift-off point
+            report.foothold_error_m = max(report.foothold_error_m, float(np.linalg.norm(foot - lift_off)))
+        else:
+            clearance = grid.obstacle_clearance(foot, radius)
+            for body in bars:  # the landing bar too, but where the foot touches down on it
+                if k < K - 1 or body.bar_id != landing_bar.id:
+                    clearance = min(clearance, sphere_distance(foot, radius, body)[0])
+            report.min_clearance_m = min(report.min_clearance_m, clearance)
         if k == K - 1:
             report.landing_error_m = float(np.linalg.norm(foot - landing_target))
             continue
         f = trajectory.contact_forces[k]
-        for leg in stance:
+        for leg in [*stance, swing] if k < support else stance:
             tangential = float(np.hypot(f[leg, 0], f[leg, 1]))
             report.friction_violation_n = max(report.friction_violation_n,
                                               tangential - friction_coefficient * f[leg, 2], -f[leg, 2])
-        report.swing_force_n = max(report.swing_force_n, float(np.abs(f[swing]).max()))
+        if k >= support:
+            report.swing_force_n = max(report.swing_force_n, float(np.abs(f[swing]).max()))
         report.dynamics_residual = max(report.dynamics_residual,
                                        dynamics_defect(robot, q, qs[k + 1], trajectory.momentum[k],
                                                         trajectory.momentum[k + 1], f,
@@ -110,6 +116,12 @@ def check_transition(robot: RobotModel, grid: RebarGrid, source: Mode, destinati
     if report.min_clearance_m < -tol.clearance_m:
         report.failures.append(f"swing foot penetrates by {-report.min_clearance_m:.2e} m")
     return report
+
+
+def support_knots(contact: np.ndarray, swing: int) -> int:
+    """How many knots a transition opens with its swing foot still in contact (its support phase)."""
+    flight = np.flatnonzero(~np.asarray(contact, dtype=bool)[:, swing])
+    return int(flight[0]) if len(flight) else 0
 
 
 def dynamics_defect(robot: RobotModel, q: np.ndarray, q_next: np.ndarray, h: np.ndarray, h_next: np.ndarray,

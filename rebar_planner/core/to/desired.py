@@ -1,5 +1,8 @@
 """The TO's reference x_des (paper section IV-C): contact projection, then swing-foot splines.
 
+A transition may open with a support phase (``StepShape.support_knots``): the swing foot stays
+on its lift-off point while the body starts to move, then follows its spline.
+
 A sampled configuration is projected onto the source mode (stance feet on their bar
 points, the swing foot at its lift-off point) and onto the destination mode (the landing
 foot anywhere on its bar). Between them the swing foot follows a cubic spline from
@@ -50,10 +53,10 @@ class TransitionGeometry:
     def landing_target(self, chi: float) -> np.ndarray:
         return self.landing_start + chi * (self.landing_end - self.landing_start)
 
-    def balance_point(self, chi: float) -> np.ndarray:
+    def balance_point(self, chi: float, diagonal_margin_m: float = 0.0) -> np.ndarray:
         """CoM ground point (m) balanced on this transition's stance and the next one's (core/balance.py)."""
         shared = [t for leg, t in zip(self.stance_legs, self.stance_targets, strict=True) if leg != self.next_swing_leg]
-        return balance_point(self.stance_targets, np.array(shared), self.landing_target(chi))
+        return balance_point(self.stance_targets, np.array(shared), self.landing_target(chi), diagonal_margin_m)
 
 
 @dataclass(frozen=True)
@@ -65,6 +68,17 @@ class LandingClearance:
     radius_m: float
     clearance_m: float
     step_m: float
+
+
+@dataclass(frozen=True)
+class StepShape:
+    """How x_des spends a transition's knots: the first ``support_knots`` with the swing foot still
+    down, the body at its destination pose by knot ``body_blend_knots`` (0: the last), and at a
+    diagonal switch the CoM ``diagonal_margin_m`` (m) inside the stance (core/balance.py)."""
+
+    support_knots: int = 0
+    body_blend_knots: int = 0
+    diagonal_margin_m: float = 0.0
 
 
 @dataclass
@@ -128,10 +142,12 @@ def default_lift_off(robot: RobotModel, grid: RebarGrid, geometry: TransitionGeo
 def desired_trajectory(robot: RobotModel, grid: RebarGrid, geometry: TransitionGeometry,
                        initial_configuration: np.ndarray | None, knots: int, dt_s: float, apex_height_m: float,
                        rng: np.random.Generator, params: ProjectionParameters,
-                       balance: bool = True, landing: LandingClearance | None = None) -> DesiredTrajectory:
+                       balance: bool = True, landing: LandingClearance | None = None,
+                       shape: StepShape = StepShape()) -> DesiredTrajectory:
     """Project sampled configurations onto both modes and build x_des between them; with
     ``balance`` the projections also put the CoM over the stance (TransitionGeometry.balance_point),
-    with ``landing`` the swing foot lands clear of other bars and obstacles where its bar allows."""
+    with ``landing`` the swing foot lands clear of other bars and obstacles where its bar allows.
+    ``shape`` says when the swing foot lifts off and when the body arrives."""
     legs = list(robot.legs)
     swing = legs.index(geometry.swing_leg)
     fixed = dict(zip(geometry.stance_legs, geometry.stance_targets, strict=True))
@@ -159,19 +175,24 @@ def desired_trajectory(robot: RobotModel, grid: RebarGrid, geometry: TransitionG
     base, yaw = nominal_base_pose(robot, feet)
     on_bar = BarConstraint(geometry.swing_leg, geometry.landing_start, geometry.landing_end, geometry.landing_guess)
     sample = sample_configuration(robot, rng, base, yaw, params)
+    margin = shape.diagonal_margin_m
     destination = _project_balanced(robot, sample, fixed, on_bar, params,
-                                    geometry.balance_point(geometry.landing_guess) if balance else None)
+                                    geometry.balance_point(geometry.landing_guess, margin) if balance else None)
     if not destination.success:
         return DesiredTrajectory(False, f"destination mode: {destination.message}")
     chi = float(destination.coparameter)
     if landing is not None:
-        destination, chi = _land_clear(robot, geometry, destination, chi, sample, fixed, params, balance, landing)
+        destination, chi = _land_clear(robot, geometry, destination, chi, sample, fixed, params,
+                                       margin if balance else None, landing)
 
-    path = swing_spline(lift_off, geometry.landing_target(chi), apex_height_m, knots)
+    support = shape.support_knots
+    path = np.vstack([np.tile(lift_off, (support, 1)),
+                      swing_spline(lift_off, geometry.landing_target(chi), apex_height_m, knots - support)])
     interp = ProjectionParameters(**{**params.__dict__, "max_iterations": 15, "tolerance_m": 1e-6})
+    body_knots = shape.body_blend_knots or knots
     qs = [q_start]
     for k in range(1, knots + 1):
-        s = k / knots
+        s = min(k / body_knots, 1.0)
         blend = 3.0 * s ** 2 - 2.0 * s ** 3
         guess = pin.interpolate(robot.model, q_start, destination.configuration, blend)
         guess[7:] = 0.5 * (guess[7:] + qs[-1][7:])  # keep the previous knot's leg posture as a seed
@@ -183,11 +204,12 @@ def desired_trajectory(robot: RobotModel, grid: RebarGrid, geometry: TransitionG
 
 
 def _land_clear(robot: RobotModel, geometry: TransitionGeometry, destination: ProjectionResult, chi: float,
-                sample: np.ndarray, fixed: dict[str, np.ndarray], params: ProjectionParameters, balance: bool,
-                landing: LandingClearance) -> tuple[ProjectionResult, float]:
+                sample: np.ndarray, fixed: dict[str, np.ndarray], params: ProjectionParameters,
+                diagonal_margin_m: float | None, landing: LandingClearance) -> tuple[ProjectionResult, float]:
     """The destination projection, or one with the landing foot fixed at the nearest free point of
     its bar (on either side) where the sliding projection put it against another bar or an obstacle:
-    there the TO's clearance half-spaces and the landing constraint leave no feasible touch-down."""
+    there the TO's clearance half-spaces and the landing constraint leave no feasible touch-down.
+    ``diagonal_margin_m`` None: the CoM is not balanced."""
     target = geometry.landing_target(chi)
     if path_is_clear(target[None], landing.radius_m, landing.bodies, -landing.clearance_m):
         return destination, chi
@@ -198,7 +220,8 @@ def _land_clear(robot: RobotModel, geometry: TransitionGeometry, destination: Pr
     candidates = sorted([*below[-1:], *above[:1]], key=lambda c: abs(c - chi))
     for free in candidates:
         moved = _project_balanced(robot, sample, {**fixed, geometry.swing_leg: geometry.landing_target(free)}, None,
-                                  params, geometry.balance_point(free) if balance else None)
+                                  params, None if diagonal_margin_m is None
+                                  else geometry.balance_point(free, diagonal_margin_m))
         if moved.success:
             return ProjectionResult(True, moved.configuration, float(free), moved.residual_m, moved.iterations,
                                     moved.message), float(free)

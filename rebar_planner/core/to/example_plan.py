@@ -52,21 +52,13 @@ def straight_plan(robot: RobotModel, grid: RebarGrid, steps: int, start_x: float
     return WholeBodyTrajectory.concatenate(parts)
 
 
-_ARRAYS = ("time_s", "base_pose", "joint_positions", "momentum", "joint_velocities", "contact_forces",
-           "foot_positions", "contact")
-
-
 def save_trajectory(path: str | Path, trajectory: WholeBodyTrajectory) -> Path:
     """Write ``trajectory`` to an ``.npz`` file (every array, the joint names and segment starts)."""
     path = Path(path)
-    np.savez(path, **{name: getattr(trajectory, name) for name in _ARRAYS},
-             joint_names=np.array(trajectory.joint_names), segment_starts=np.array(trajectory.segment_starts))
+    trajectory.save_npz(path)
     return path
 
 
 def load_trajectory(path: str | Path) -> WholeBodyTrajectory:
     """Read a trajectory written by ``save_trajectory``."""
-    with np.load(Path(path)) as data:
-        return WholeBodyTrajectory(**{name: data[name] for name in _ARRAYS},
-                                   joint_names=[str(n) for n in data["joint_names"]],
-                                   segment_starts=[int(s) for s in data["segment_starts"]])
+    return WholeBodyTrajectory.load_npz(Path(path))

@@ -22,6 +22,18 @@ class TOParameters:
 
     horizon_s: float = 0.5  # T
     knots: int = 50  # N
+    # The first support_knots of a transition keep the swing foot down and bearing weight before it lifts off:
+    # with three-foot modes alone the CoM must stand on the diagonal between two feet at every diagonal switch
+    # of a crawl, with the third foot unloaded, and tracking controllers tip there. 0: lift off at once.
+    support_knots: int = 15
+    body_blend_knots: int = 0  # x_des moves the body to its destination pose over this many knots; 0: all N
+    # Each stance foot carries at least this normal force (N): keeps the centre of pressure off the support
+    # polygon's edges, where the plans tipped as soon as tracking drifted. 0: the friction cone's f_z >= 0 only.
+    min_stance_force_n: float = 10.0
+    diagonal_margin_m: float = 0.02  # at a diagonal switch x_des ends this far inside the stance from the diagonal
+    # Base roll and pitch stay within this (rad) at every knot: without it ipopt could return a "success"
+    # rolled by 0.5 rad with the momentum still high, and the next transition failed from there.
+    max_base_tilt_rad: float = 0.25
     max_iterations: int = 250  # in all, over every attempt and clearance round
     attempts: int = 3  # sampled target configurations tried before giving up
     attempt_iterations: int = 60  # iteration budget of each attempt but the last
@@ -68,6 +80,19 @@ class TOParameters:
         if self.swing_clearance_m < 0.0 or self.swing_clearance_knots < 1:
             raise ValueError(f"swing clearance needs a gap >= 0 m and >= 1 knot, got {self.swing_clearance_m}, "
                              f"{self.swing_clearance_knots}")
+        if not 0 <= self.support_knots < self.knots:
+            raise ValueError(f"support_knots must be in 0 .. {self.knots - 1} (the foot lifts off before the "
+                             f"last knot), got {self.support_knots}")
+        if self.diagonal_margin_m < 0.0 or (self.diagonal_margin_m > 0.0 and self.support_knots == 0):
+            raise ValueError(f"diagonal_margin_m must be >= 0 m, and 0 without a support phase (the next "
+                             f"transition would lift off with the CoM outside its stance), got "
+                             f"{self.diagonal_margin_m} with support_knots {self.support_knots}")
+        if not 0 <= self.body_blend_knots <= self.knots:
+            raise ValueError(f"body_blend_knots must be in 0 .. {self.knots}, got {self.body_blend_knots}")
+        if not 0.0 < self.max_base_tilt_rad < 1.5:
+            raise ValueError(f"max_base_tilt_rad must be in (0, 1.5) rad, got {self.max_base_tilt_rad}")
+        if self.min_stance_force_n < 0.0:
+            raise ValueError(f"min_stance_force_n must be >= 0 N, got {self.min_stance_force_n}")
         if self.clearance_slots < 1:
             raise ValueError(f"clearance_slots must be >= 1, got {self.clearance_slots}")
 

@@ -25,6 +25,7 @@ from rebar_planner.core.to.clearance import clearance_planes, path_is_clear, swi
 from rebar_planner.core.to.desired import (
     DesiredTrajectory,
     LandingClearance,
+    StepShape,
     desired_trajectory,
     transition_geometry,
 )
@@ -224,8 +225,9 @@ class TransitionSolver:
         en_route = bodies + landing_bar  # the swing must not pass through its own bar before it touches down
         radius = robot.config.foot_radius_m
         landing = LandingClearance(bodies, radius, p.landing_clearance_m, p.landing_search_step_m)
+        shape = StepShape(p.support_knots, p.body_blend_knots, p.diagonal_margin_m)
         desired = desired_trajectory(robot, grid, geometry, q0, p.knots, p.dt_s, p.swing_apex_height_m, rng,
-                                     self.projection, balance=p.balance_com, landing=landing)
+                                     self.projection, balance=p.balance_com, landing=landing, shape=shape)
         if not desired.success:
             return desired, None, 0, [], -1
         h0 = initial_state[robot.nq:robot.nq + 6] if initial_state is not None else np.zeros(6)
@@ -237,13 +239,13 @@ class TransitionSolver:
         legs = list(robot.legs)
         stance_ids = [legs.index(leg) for leg in geometry.stance_legs]
         swing_id = legs.index(geometry.swing_leg)
-        path = desired.swing_path
+        path = desired.swing_path  # path[0]: the lift-off point, held through the support phase
         iterations, outcome = 0, None
         for _ in range(max(1, p.clearance_rounds)):
             planes = clearance_planes(path, radius, en_route, p.clearance_slots, p.clearance_activation_m)
             planes[-1] = clearance_planes(path[-1:], radius, bodies, p.clearance_slots, p.clearance_activation_m)[0]
             pv = problem.parameter_vector(xdes, planes, stance_ids, swing_id, geometry.stance_targets,
-                                          geometry.landing_start, geometry.landing_end, self.weights)
+                                          geometry.landing_start, geometry.landing_end, path[0], self.weights)
             outcome = self.solvers.solve(method, w0, pv, bounds, budget - iterations, previous=outcome)
             iterations += outcome.iterations
             if not outcome.converged or iterations >= budget:
@@ -263,17 +265,17 @@ class TransitionSolver:
             xs, us = problem.unpack(w)
             xs[0] = xdes[0]
             return problem.pack(xs, us)
-        us = np.zeros((problem.N, layout.nu))
         legs = list(self.robot.legs)
         stance = [legs.index(leg) for leg in geometry.stance_legs]
-        forces = self._momentum_rate_forces(xdes, stance)
-        for j, leg in enumerate(stance):
-            us[:, 3 * leg:3 * leg + 3] = forces[:, j]
+        forces = self._momentum_rate_forces(xdes, stance, legs.index(geometry.swing_leg))
+        us = np.zeros((problem.N, layout.nu))
+        us[:, layout.forces] = forces.reshape(problem.N, -1)
         us[:, layout.joint_velocities] = np.diff(xdes[:, layout.joints], axis=0) / self.params.dt_s
         return problem.pack(xdes, us)
 
-    def _momentum_rate_forces(self, xdes: np.ndarray, stance: list[int]) -> np.ndarray:
-        """Stance forces (N, 3, 3) that produce x_des's momentum rate (eq. 10), least-norm per knot.
+    def _momentum_rate_forces(self, xdes: np.ndarray, stance: list[int], swing: int) -> np.ndarray:
+        """Foot forces (N, 4, 3) that produce x_des's momentum rate (eq. 10), least-norm per knot,
+        on the stance feet and, through the support phase, the swing foot.
 
         A guess that already satisfies the centroidal dynamics leaves the solver only the
         kinematics to fix; equal thirds of the weight would not carry x_des's accelerations.
@@ -282,14 +284,15 @@ class TransitionSolver:
         mass = self.problem.sym.mass_kg
         foot_drop = np.array([0.0, 0.0, robot.config.foot_radius_m])
         qs = configuration_from_state(xdes[:-1], robot.nj)[0]
-        A = np.zeros((len(qs), 6, 3 * len(stance)))
-        A[:, :3] = np.hstack([np.eye(3)] * len(stance))
-        for k, q in enumerate(qs):
-            arms = robot.foot_positions(q)[stance] - foot_drop - robot.com(q)
-            A[k, 3:] = np.hstack([pin.skew(a) for a in arms])
         rate = np.diff(xdes[:, :6], axis=0) / p.dt_s
         rate[:, 2] += mass * p.gravity_mps2
-        return (np.linalg.pinv(A) @ rate[..., None]).reshape(len(qs), len(stance), 3)
+        forces = np.zeros((len(qs), 4, 3))
+        for k, q in enumerate(qs):
+            feet = [*stance, swing] if k < p.support_knots else stance
+            arms = robot.foot_positions(q)[feet] - foot_drop - robot.com(q)
+            A = np.vstack([np.hstack([np.eye(3)] * len(feet)), np.hstack([pin.skew(a) for a in arms])])
+            forces[k, feet] = (np.linalg.pinv(A) @ rate[k]).reshape(len(feet), 3)
+        return forces
 
     def _bounds(self, x0: np.ndarray, geometry) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         problem, layout, robot = self.problem, self.problem.layout, self.robot
@@ -297,14 +300,22 @@ class TransitionSolver:
         x_lo, x_hi = np.full(nx, -np.inf), np.full(nx, np.inf)
         x_lo[layout.joints], x_hi[layout.joints] = robot.lower_joint_limits, robot.upper_joint_limits
         x_lo[layout.coparameter], x_hi[layout.coparameter] = 0.0, 1.0
-        u_lo, u_hi = np.full(nu, -np.inf), np.full(nu, np.inf)
-        u_lo[layout.joint_velocities], u_hi[layout.joint_velocities] = -robot.velocity_limits, robot.velocity_limits
-        swing = list(robot.legs).index(geometry.swing_leg)
-        u_lo[3 * swing:3 * swing + 3] = u_hi[3 * swing:3 * swing + 3] = 0.0
+        tilt = slice(layout.base_euler.start + 1, layout.base_euler.stop)  # euler zyx: pitch, roll
+        x_lo[tilt], x_hi[tilt] = -self.params.max_base_tilt_rad, self.params.max_base_tilt_rad
+        u_lo, u_hi = np.full((problem.N, nu), -np.inf), np.full((problem.N, nu), np.inf)
+        u_lo[:, layout.joint_velocities], u_hi[:, layout.joint_velocities] = (-robot.velocity_limits,
+                                                                               robot.velocity_limits)
+        legs = list(robot.legs)
+        swing = legs.index(geometry.swing_leg)
+        for leg in geometry.stance_legs:
+            u_lo[:, 3 * legs.index(leg) + 2] = self.params.min_stance_force_n
+        lift_off = self.params.support_knots
+        u_lo[:lift_off, 3 * swing + 2] = 0.0  # it pushes, never pulls, while it still stands
+        u_lo[lift_off:, 3 * swing:3 * swing + 3] = u_hi[lift_off:, 3 * swing:3 * swing + 3] = 0.0
         x0_lo, x0_hi = x0.copy(), x0.copy()
         x0_lo[layout.coparameter], x0_hi[layout.coparameter] = 0.0, 1.0
-        lbw = problem.pack(np.vstack([x0_lo] + [x_lo] * problem.N), np.tile(u_lo, (problem.N, 1)))
-        ubw = problem.pack(np.vstack([x0_hi] + [x_hi] * problem.N), np.tile(u_hi, (problem.N, 1)))
+        lbw = problem.pack(np.vstack([x0_lo] + [x_lo] * problem.N), u_lo)
+        ubw = problem.pack(np.vstack([x0_hi] + [x_hi] * problem.N), u_hi)
         lbg, ubg = problem.constraint_bounds()
         return lbw, ubw, lbg, ubg
 
@@ -344,6 +355,7 @@ class TransitionSolver:
         vj = np.vstack([us[:, layout.joint_velocities], us[-1:, layout.joint_velocities]])
         contact = np.zeros((N + 1, 4), dtype=bool)
         contact[:, stance_ids] = True
+        contact[:self.params.support_knots, swing_id] = True  # the support phase: it lifts off after it
         contact[N, swing_id] = True
         trajectory = WholeBodyTrajectory(
             time_s=np.arange(N + 1) * self.params.dt_s, base_pose=qs[:, :7], joint_positions=qs[:, 7:],

@@ -2,7 +2,9 @@
 
 Built once per robot and parameter set (a ``TransitionProblem``); each solve only changes
 numeric parameters (x_des, footholds, landing bar, clearance half-spaces) and bounds
-(x0, which foot swings). Per-stage functions are SX, mapped over the horizon; the NLP is
+(x0, which foot swings). A transition opens with a support phase of ``support_knots`` in which
+the swing foot still stands and bears weight (four feet down, so the CoM can cross into the
+next support triangle), then the foot lifts off. Per-stage functions are SX, mapped over the horizon; the NLP is
 MX with decision variables interleaved stage by stage ``[x0, u0, x1, ..., xN]``, as fatrop
 needs. State ``x = [h (6), p_b (3), euler_zyx (3), q_j (nj), chi (1)]``, input
 ``u = [f (4 x 3), v_j (nj)]``; the landing coparameter chi rides in the state (chi' = 0).
@@ -21,6 +23,7 @@ from rebar_planner.core.to.parameters import TOParameters
 from rebar_planner.core.to.symbolic import SymbolicRobot, euler_rate_matrix
 
 N_LEGS = 4
+FRICTION_ROWS = 4 * N_LEGS  # a 4-sided pyramid per foot: three stance feet, then the swing foot
 
 
 @dataclass(frozen=True)
@@ -67,8 +70,8 @@ class TransitionProblem:
         self.N, self.M = params.knots, params.clearance_slots
         nx, nu = self.layout.nx, self.layout.nu
         # Global parameters: Q, R, Q_f, stance selection S (3x4), swing selector s (4),
-        # stance foot targets (3x3), landing segment ends a, b.
-        self.n_global = 2 * nx + nu + 12 + 4 + 9 + 6
+        # stance foot targets (3x3), landing segment ends a, b, the swing foot's lift-off point.
+        self.n_global = 2 * nx + nu + 12 + 4 + 9 + 6 + 3
         functions, curvature = self._stage_functions()
         compiled = compile_functions(functions, robot.config.name, without_derivatives=curvature)
         self.compiled = compiled is not None
@@ -80,7 +83,7 @@ class TransitionProblem:
 
     def _split_global(self, gp: cs.SX) -> dict[str, cs.SX]:
         nx, nu = self.layout.nx, self.layout.nu
-        sizes = {"Q": nx, "R": nu, "Qf": nx, "S": 12, "s": 4, "targets": 9, "a": 3, "b": 3}
+        sizes = {"Q": nx, "R": nu, "Qf": nx, "S": 12, "s": 4, "targets": 9, "a": 3, "b": 3, "lift_off": 3}
         out, i = {}, 0
         for name, n in sizes.items():
             out[name] = gp[i:i + n]
@@ -112,11 +115,13 @@ class TransitionProblem:
         x_next = x + p.dt_s * x_dot
         mu = p.friction_coefficient / np.sqrt(2.0)  # pyramid inscribed in the cone
         f_stance = f @ g["S"].T  # (3, 3): column j = force of stance foot j
-        friction = cs.vertcat(*[
-            cs.vertcat(mu * f_stance[2, j] - f_stance[0, j], mu * f_stance[2, j] + f_stance[0, j],
-                       mu * f_stance[2, j] - f_stance[1, j], mu * f_stance[2, j] + f_stance[1, j])
-            for j in range(3)
-        ])
+
+        def pyramid(force: cs.SX) -> cs.SX:
+            return cs.vertcat(mu * force[2] - force[0], mu * force[2] + force[0],
+                              mu * force[2] - force[1], mu * force[2] + force[1])
+
+        # The stance feet's pyramids, then the swing foot's (it bears weight in the support phase).
+        friction = cs.vertcat(*[pyramid(f_stance[:, j]) for j in range(3)], pyramid(f @ g["s"]))
         opts = {"cse": True, "is_diff_in": [True, True, False]}
         stage = cs.Function("to_stage", [x, u, gp], [x_next, friction], ["x", "u", "gp"], ["x_next", "friction"],
                             opts)
@@ -124,8 +129,9 @@ class TransitionProblem:
         stance = cs.vec(feet @ g["S"].T - g["targets"])
         plane_mat = cs.reshape(planes, 4, self.M)
         clearance = (swing.T @ plane_mat[:3, :]).T - plane_mat[3, :].T
-        knot = cs.Function("to_knot", [x, planes, gp], [stance, clearance],
-                           ["x", "planes", "gp"], ["stance", "clearance"], opts)
+        hold = swing - g["lift_off"]  # zero while the swing foot still stands (the support phase)
+        knot = cs.Function("to_knot", [x, planes, gp], [stance, clearance, hold],
+                           ["x", "planes", "gp"], ["stance", "clearance", "hold"], opts)
         chi = x[L.coparameter]
         landing = swing - (g["a"] + chi * (g["b"] - g["a"]))
         terminal = cs.Function("to_terminal", [x, gp], [landing], ["x", "gp"], ["landing"],
@@ -133,14 +139,15 @@ class TransitionProblem:
         # Constraint curvature for the exact Lagrangian Hessian; friction is linear in u and adds none.
         lam_dynamics, lam_stance = cs.SX.sym("lam_dynamics", L.nx), cs.SX.sym("lam_stance", 9)
         lam_clearance, lam_landing = cs.SX.sym("lam_clearance", self.M), cs.SX.sym("lam_landing", 3)
+        lam_hold = cs.SX.sym("lam_hold", 3)
         z = cs.vertcat(x, u)
         stage_curvature = cs.Function(
             "to_stage_curvature", [x, u, gp, lam_dynamics], [cs.hessian(cs.dot(lam_dynamics, x_next), z)[0]],
             ["x", "u", "gp", "lam"], ["hess"], {"cse": True})
         knot_curvature = cs.Function(
-            "to_knot_curvature", [x, planes, gp, lam_stance, lam_clearance],
-            [cs.hessian(cs.dot(lam_stance, stance) + cs.dot(lam_clearance, clearance), x)[0]],
-            ["x", "planes", "gp", "lam_stance", "lam_clearance"], ["hess"], {"cse": True})
+            "to_knot_curvature", [x, planes, gp, lam_stance, lam_clearance, lam_hold],
+            [cs.hessian(cs.dot(lam_stance, stance) + cs.dot(lam_clearance, clearance) + cs.dot(lam_hold, hold), x)[0]],
+            ["x", "planes", "gp", "lam_stance", "lam_clearance", "lam_hold"], ["hess"], {"cse": True})
         terminal_curvature = cs.Function(
             "to_terminal_curvature", [x, gp, lam_landing], [cs.hessian(cs.dot(lam_landing, landing), x)[0]],
             ["x", "gp", "lam"], ["hess"], {"cse": True})
@@ -158,7 +165,7 @@ class TransitionProblem:
         GP = cs.MX.sym("gp", self.n_global)
         Xs, Us = cs.horzcat(*X[:N]), cs.horzcat(*U)
         x_next, friction = self.stage_fn.map(N, "serial")(Xs, Us, GP)
-        stance, clearance = self.knot_fn.map(N, "serial")(cs.horzcat(*X[1:]), PLANES[:, 1:], GP)
+        stance, clearance, hold = self.knot_fn.map(N, "serial")(cs.horzcat(*X[1:]), PLANES[:, 1:], GP)
         landing = self.terminal_fn(X[N], GP)
         weights = self._weights(GP)
         cost = (cs.sum2(weights["Q"].T @ (Xs - XDES[:, :N]) ** 2) + cs.sum2(weights["R"].T @ Us ** 2)
@@ -168,13 +175,13 @@ class TransitionProblem:
         for k in range(N):  # stage by stage, each opening with its gap-closing constraint (fatrop's layout)
             w += [X[k], U[k]]
             g += [X[k + 1] - x_next[:, k], friction[:, k]]
-            self.g_kinds += [("dynamics", nx), ("friction", 12)]
+            self.g_kinds += [("dynamics", nx), ("friction", FRICTION_ROWS)]
             if k > 0:
-                g += [stance[:, k - 1], clearance[:, k - 1]]
-                self.g_kinds += [("stance", 9), ("clearance", M)]
+                g += [stance[:, k - 1], clearance[:, k - 1], hold[:, k - 1]]
+                self.g_kinds += [("stance", 9), ("clearance", M), ("hold", 3)]
         w.append(X[N])
-        g += [stance[:, N - 1], clearance[:, N - 1], landing]
-        self.g_kinds += [("stance", 9), ("clearance", M), ("landing", 3)]
+        g += [stance[:, N - 1], clearance[:, N - 1], hold[:, N - 1], landing]
+        self.g_kinds += [("stance", 9), ("clearance", M), ("hold", 3), ("landing", 3)]
         self.n_w = N * (nx + nu) + nx
         self.p_sizes = (nx * (N + 1), 4 * M * (N + 1), self.n_global)
         self._gp_symbol = GP
@@ -225,7 +232,7 @@ class TransitionProblem:
         stage = cs.horzsplit(stage_fn.map(N, "serial")(cs.horzcat(*X[:N]), cs.horzcat(*U), gp, -columns("dynamics")),
                              nx + nu)
         knot = cs.horzsplit(knot_fn.map(N, "serial")(cs.horzcat(*X[1:]), planes[:, 1:], gp, columns("stance"),
-                                                       columns("clearance")), nx)
+                                                       columns("clearance"), columns("hold")), nx)
         terminal = terminal_fn(X[N], gp, columns("landing"))
         blocks = [stage[0]] + [stage[k] + cs.diagcat(knot[k - 1], cs.MX(nu, nu)) for k in range(1, N)]
         blocks.append(knot[N - 1] + terminal)
@@ -253,11 +260,11 @@ class TransitionProblem:
         planes = cs.reshape(self.p_symbol[xdes_size:xdes_size + planes_size], 4 * M, N + 1)[:, 1:]
         gp = self._gp_symbol
         x_next, friction = self.stage_fn.map(N, "serial")(Xs, Us, gp)
-        stance, clearance = self.knot_fn.map(N, "serial")(cs.horzcat(*X[1:]), planes, gp)
+        stance, clearance, hold = self.knot_fn.map(N, "serial")(cs.horzcat(*X[1:]), planes, gp)
         stage = self.stage_fn.jacobian().map(N, "serial")(
             x=Xs, u=Us, gp=gp, out_x_next=x_next, out_friction=friction)
         knot = self.knot_fn.jacobian().map(N, "serial")(
-            x=cs.horzcat(*X[1:]), planes=planes, gp=gp, out_stance=stance, out_clearance=clearance)
+            x=cs.horzcat(*X[1:]), planes=planes, gp=gp, out_stance=stance, out_clearance=clearance, out_hold=hold)
         landing = self.terminal_fn(X[N], gp)
         landing_x = self.terminal_fn.jacobian()(x=X[N], gp=gp, out_landing=landing)["jac_landing_x"]
 
@@ -267,19 +274,23 @@ class TransitionProblem:
         dyn_x, dyn_u = blocks(stage["jac_x_next_x"], nx), blocks(stage["jac_x_next_u"], nu)
         fric_x, fric_u = blocks(stage["jac_friction_x"], nx), blocks(stage["jac_friction_u"], nu)
         stance_x, clear_x = blocks(knot["jac_stance_x"], nx), blocks(knot["jac_clearance_x"], nx)
+        hold_x = blocks(knot["jac_hold_x"], nx)
         identity = cs.MX(cs.DM.eye(nx))
         rows, values = [], []
         for k in range(N):  # the constraint order of _build_nlp
-            band = [cs.horzcat(-dyn_x[k], -dyn_u[k], identity), cs.horzcat(fric_x[k], fric_u[k], cs.MX(12, nx))]
+            band = [cs.horzcat(-dyn_x[k], -dyn_u[k], identity),
+                    cs.horzcat(fric_x[k], fric_u[k], cs.MX(FRICTION_ROWS, nx))]
             if k > 0:
-                band += [cs.horzcat(stance_x[k - 1], cs.MX(9, nu + nx)), cs.horzcat(clear_x[k - 1], cs.MX(M, nu + nx))]
+                band += [cs.horzcat(stance_x[k - 1], cs.MX(9, nu + nx)), cs.horzcat(clear_x[k - 1], cs.MX(M, nu + nx)),
+                         cs.horzcat(hold_x[k - 1], cs.MX(3, nu + nx))]
             band = cs.vertcat(*band)
             left, right = k * (nx + nu), self.n_w - (k + 1) * (nx + nu) - nx
             rows.append(cs.horzcat(cs.MX(band.shape[0], left), band, cs.MX(band.shape[0], right)))
-            values += [X[k + 1] - x_next[:, k], friction[:, k]] + ([stance[:, k - 1], clearance[:, k - 1]] if k else [])
-        last = cs.vertcat(stance_x[N - 1], clear_x[N - 1], landing_x)
+            values += [X[k + 1] - x_next[:, k], friction[:, k]]
+            values += [stance[:, k - 1], clearance[:, k - 1], hold[:, k - 1]] if k else []
+        last = cs.vertcat(stance_x[N - 1], clear_x[N - 1], hold_x[N - 1], landing_x)
         rows.append(cs.horzcat(cs.MX(last.shape[0], N * (nx + nu)), last))
-        values += [stance[:, N - 1], clearance[:, N - 1], landing]
+        values += [stance[:, N - 1], clearance[:, N - 1], hold[:, N - 1], landing]
         return cs.Function("to_constraint_jacobian", [self.w_symbol, self.p_symbol],
                            [cs.vertcat(*values), cs.vertcat(*rows)], ["x", "p"], ["g", "jac_g_x"])
 
@@ -295,22 +306,41 @@ class TransitionProblem:
     # --- numeric helpers ------------------------------------------------------------------
 
     def constraint_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """Bounds on g: equalities (dynamics, stance, landing) and ``>= 0`` (friction, clearance);
-        at touch-down the swing foot keeps ``landing_clearance_m`` from everything but its bar, and
-        ``swing_clearance_m`` from everything while it is ``swing_clearance_knots`` from both ends."""
+        """Bounds on g: equalities (dynamics, stance, landing) and ``>= 0`` (friction, clearance).
+
+        Through the support phase (knots up to ``support_knots``) the swing foot holds its lift-off
+        point and its force keeps to its pyramid; after lift-off its force is zero (variable bounds)
+        and its pyramid rows are free. Its clearance counts from lift-off: at touch-down it keeps
+        ``landing_clearance_m`` from everything but its bar, and ``swing_clearance_m`` from everything
+        while it is ``swing_clearance_knots`` from both ends of its flight.
+        """
         p = self.params
+        lift_off = p.support_knots
         lbg, ubg = [], []
-        knot = 0  # clearance rows come knot by knot, 1 .. N
+        stage = knot = 0  # friction rows come stage by stage 0 .. N-1, clearance and hold rows knot by knot 1 .. N
         for kind, size in self.g_kinds:
-            lower = 0.0
-            if kind == "clearance":
+            lower, upper = np.zeros(size), np.full(size, np.inf)
+            if kind in ("dynamics", "stance", "landing"):
+                upper = np.zeros(size)
+            elif kind == "friction":
+                if stage >= lift_off:
+                    lower[FRICTION_ROWS - 4:] = -np.inf
+                stage += 1
+            elif kind == "clearance":
                 knot += 1
-                if knot == self.N:
-                    lower = p.landing_clearance_m
-                elif p.swing_clearance_knots <= knot <= self.N - p.swing_clearance_knots:
-                    lower = p.swing_clearance_m
-            lbg.append(np.full(size, lower))
-            ubg.append(np.zeros(size) if kind in ("dynamics", "stance", "landing") else np.full(size, np.inf))
+                if knot <= lift_off:
+                    lower[:] = -np.inf  # the foot still stands on its lift-off bar
+                elif knot == self.N:
+                    lower[:] = p.landing_clearance_m
+                elif lift_off + p.swing_clearance_knots <= knot <= self.N - p.swing_clearance_knots:
+                    lower[:] = p.swing_clearance_m
+            elif kind == "hold":
+                if knot <= lift_off:
+                    upper = np.zeros(size)
+                else:
+                    lower[:] = -np.inf
+            lbg.append(lower)
+            ubg.append(upper)
         return np.concatenate(lbg), np.concatenate(ubg)
 
     def pack(self, xs: np.ndarray, us: np.ndarray) -> np.ndarray:
@@ -332,8 +362,9 @@ class TransitionProblem:
 
     def parameter_vector(self, xdes: np.ndarray, planes: np.ndarray, stance_legs: list[int], swing_leg: int,
                          stance_targets: np.ndarray, landing_start: np.ndarray, landing_end: np.ndarray,
-                         weights: tuple[np.ndarray, np.ndarray, np.ndarray]) -> np.ndarray:
-        """The NLP's numeric parameters; ``planes`` is (N+1, M, 4), targets (3, 3) foot-frame, m."""
+                         lift_off: np.ndarray, weights: tuple[np.ndarray, np.ndarray, np.ndarray]) -> np.ndarray:
+        """The NLP's numeric parameters; ``planes`` is (N+1, M, 4), targets (3, 3) and the swing
+        foot's ``lift_off`` point foot-frame, m."""
         S = np.zeros((3, N_LEGS))
         S[np.arange(3), stance_legs] = 1.0
         s = np.zeros(N_LEGS)
@@ -341,5 +372,5 @@ class TransitionProblem:
         Q, R, Qf = weights
         # casadi reshapes column-major: S[:, l] is leg l; knot k's columns are xdes[k], planes[k].
         gp = np.concatenate([Q, R, Qf, S.ravel(order="F"), s, np.asarray(stance_targets, dtype=float).ravel(),
-                             landing_start, landing_end])
+                             landing_start, landing_end, lift_off])
         return np.concatenate([np.asarray(xdes, dtype=float).ravel(), np.asarray(planes, dtype=float).ravel(), gp])
