@@ -48,7 +48,7 @@ class ExecutionParameters:
 
     start_at_first_knot: bool = True  # reset to the plan's first configuration (False: grid start, stand up)
     first_knot_hold_s: float = 1.0  # the first knot held, all feet in stance, before the planned motion
-    last_knot_hold_s: float = 0.0  # the last knot held after it (a TO plan touches down on its last knot)
+    last_knot_hold_s: float = 0.5  # the last knot held after it: a TO plan touches down on its last knot
     stand_settle_s: float = 2.0  # stand-up before the trajectory starts (the controller's stand-up and settle)
     reset_settle_s: float = 0.05  # sim time after the reset before standing up or holding the first knot
     contact_tolerance_m: float = 0.0005  # a foot closer than this to a bar's surface (or the floor) is in contact

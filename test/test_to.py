@@ -55,10 +55,13 @@ def test_parameters_reject_unknown_solver_and_keys(tmp_path):
         TOParameters(knots=10, support_knots=10)
     with pytest.raises(ValueError, match="diagonal_margin_m"):
         TOParameters(support_knots=0)  # the default margin needs a support phase to cross the diagonal
+    with pytest.raises(ValueError, match="approach_knots"):
+        TOParameters(knots=20, support_knots=15, approach_knots=5)
     with pytest.raises(ValueError, match="min_stance_force_n"):
         TOParameters(min_stance_force_n=-1.0)
     path = tmp_path / "to.yaml"
-    path.write_text("/**:\n  ros__parameters:\n    knots: 20\n    support_knots: 5\n    service_name: x\n")
+    path.write_text("/**:\n  ros__parameters:\n    knots: 20\n    support_knots: 5\n    approach_knots: 2\n"
+                    "    service_name: x\n")
     params = TOParameters.from_yaml(path)
     assert params.knots == 20 and math.isclose(params.dt_s, 0.025)
 
@@ -178,7 +181,7 @@ def test_assembled_constraint_jacobian_matches_casadi_differentiation(robot, mon
     from rebar_planner.core.to.transcription import TransitionProblem
 
     monkeypatch.setenv("REBAR_TO_NO_COMPILE", "1")  # the assembly is the same on compiled functions
-    problem = TransitionProblem(robot, TOParameters(knots=3, support_knots=1))
+    problem = TransitionProblem(robot, TOParameters(knots=4, support_knots=1, approach_knots=1))
     nlp = problem.nlp
     reference = cs.Function("reference", [nlp["x"], nlp["p"]], [nlp["g"], cs.jacobian(nlp["g"], nlp["x"])])
     assembled = problem.constraint_jacobian()
@@ -198,7 +201,7 @@ def test_exact_hessian_matches_casadi_differentiation(robot, monkeypatch):
 
     from rebar_planner.core.to.transcription import TransitionProblem
 
-    params = TOParameters(knots=3, support_knots=1)
+    params = TOParameters(knots=4, support_knots=1, approach_knots=1)
     compiled = TransitionProblem(robot, params)
     monkeypatch.setenv("REBAR_TO_NO_COMPILE", "1")
     interpreted = TransitionProblem(robot, params)
@@ -273,18 +276,25 @@ def test_case1_transitions_pass_the_checker(robot, grid, solver, chained):
 @pytest.mark.slow
 def test_a_transition_opens_with_its_swing_foot_down_and_keeps_every_stance_foot_loaded(robot, solver, chained):
     """The support phase: the swing foot stands still and bears weight for ``support_knots``, then
-    lifts off; every stance foot carries at least ``min_stance_force_n`` throughout."""
+    lifts off, and comes straight down over its last ``approach_knots``; every stance foot carries at
+    least ``min_stance_force_n`` throughout."""
     p, legs = solver.params, list(robot.legs)
     for source, _, result in chained:
         traj = result.trajectory
         swing = legs.index(source.family.swing_leg)
         stance = [legs.index(leg) for leg in source.family.stance_legs]
         assert traj.contact[:p.support_knots, swing].all() and not traj.contact[p.support_knots:-1, swing].any()
-        assert traj.contact_forces[0, swing, 2] > 1.0
+        assert traj.contact_forces[:p.support_knots, swing, 2].min() >= -1e-9
         assert np.abs(traj.contact_forces[p.support_knots:-1, swing]).max() <= 1e-9
         held = traj.foot_positions[:p.support_knots + 1, swing]
         assert np.abs(held - held[0]).max() <= 1e-6
         assert traj.contact_forces[:-1, stance, 2].min() >= p.min_stance_force_n - 1e-6
+        descent = traj.foot_positions[-1 - p.approach_knots:, swing]
+        assert np.abs(descent[:, :2] - descent[-1, :2]).max() <= 1e-6
+        assert np.all(np.diff(descent[:, 2]) < 0.0)  # down all the way
+    # The second transition starts where the first landed: its swing foot carries weight before lift-off.
+    second = chained[1][2].trajectory.contact_forces[:p.support_knots, legs.index(chained[1][0].family.swing_leg), 2]
+    assert second.max() > 1.0
 
 
 @pytest.mark.slow

@@ -73,10 +73,12 @@ class LandingClearance:
 @dataclass(frozen=True)
 class StepShape:
     """How x_des spends a transition's knots: the first ``support_knots`` with the swing foot still
-    down, the body at its destination pose by knot ``body_blend_knots`` (0: the last), and at a
-    diagonal switch the CoM ``diagonal_margin_m`` (m) inside the stance (core/balance.py)."""
+    down, the last ``approach_knots`` straight down onto the landing point, the body at its
+    destination pose by knot ``body_blend_knots`` (0: the last), and at a diagonal switch the CoM
+    ``diagonal_margin_m`` (m) inside the stance (core/balance.py)."""
 
     support_knots: int = 0
+    approach_knots: int = 0
     body_blend_knots: int = 0
     diagonal_margin_m: float = 0.0
 
@@ -110,10 +112,13 @@ def transition_geometry(robot: RobotModel, grid: RebarGrid, source: Mode, destin
         landing_guess=destination.coparameter_of(swing), next_swing_leg=destination.family.swing_leg)
 
 
-def swing_spline(lift_off: np.ndarray, landing: np.ndarray, apex_height_m: float, knots: int) -> np.ndarray:
-    """Cubic swing-foot path (knots+1, 3): smooth-step in the plane, up to an apex and down in z."""
+def swing_spline(lift_off: np.ndarray, landing: np.ndarray, apex_height_m: float, knots: int,
+                 approach_knots: int = 0) -> np.ndarray:
+    """Cubic swing-foot path (knots+1, 3): smooth-step in the plane, up to an apex and down in z; the
+    planar part arrives ``approach_knots`` early, so that the foot comes straight down at the end."""
     s = np.linspace(0.0, 1.0, knots + 1)
-    blend = 3.0 * s ** 2 - 2.0 * s ** 3
+    planar = np.clip(s * knots / max(knots - approach_knots, 1), 0.0, 1.0)
+    blend = 3.0 * planar ** 2 - 2.0 * planar ** 3
     path = lift_off + blend[:, None] * (landing - lift_off)
     apex = max(lift_off[2], landing[2]) + apex_height_m
     up, down = np.clip(2.0 * s, 0.0, 1.0), np.clip(2.0 * s - 1.0, 0.0, 1.0)
@@ -187,7 +192,8 @@ def desired_trajectory(robot: RobotModel, grid: RebarGrid, geometry: TransitionG
 
     support = shape.support_knots
     path = np.vstack([np.tile(lift_off, (support, 1)),
-                      swing_spline(lift_off, geometry.landing_target(chi), apex_height_m, knots - support)])
+                      swing_spline(lift_off, geometry.landing_target(chi), apex_height_m, knots - support,
+                                   shape.approach_knots)])
     interp = ProjectionParameters(**{**params.__dict__, "max_iterations": 15, "tolerance_m": 1e-6})
     body_knots = shape.body_blend_knots or knots
     qs = [q_start]

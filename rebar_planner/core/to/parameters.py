@@ -26,6 +26,9 @@ class TOParameters:
     # with three-foot modes alone the CoM must stand on the diagonal between two feet at every diagonal switch
     # of a crawl, with the third foot unloaded, and tracking controllers tip there. 0: lift off at once.
     support_knots: int = 15
+    # The last approach_knots of the flight come straight down onto the landing point (x, y held): a touch-down
+    # a few ms early or late then still lands where planned.
+    approach_knots: int = 5
     body_blend_knots: int = 0  # x_des moves the body to its destination pose over this many knots; 0: all N
     # Each stance foot carries at least this normal force (N): keeps the centre of pressure off the support
     # polygon's edges, where the plans tipped as soon as tracking drifted. 0: the friction cone's f_z >= 0 only.
@@ -91,6 +94,9 @@ class TOParameters:
             raise ValueError(f"body_blend_knots must be in 0 .. {self.knots}, got {self.body_blend_knots}")
         if not 0.0 < self.max_base_tilt_rad < 1.5:
             raise ValueError(f"max_base_tilt_rad must be in (0, 1.5) rad, got {self.max_base_tilt_rad}")
+        if not 0 <= self.approach_knots < self.knots - self.support_knots:
+            raise ValueError(f"approach_knots must be in 0 .. {self.knots - self.support_knots - 1} (within the "
+                             f"flight), got {self.approach_knots}")
         if self.min_stance_force_n < 0.0:
             raise ValueError(f"min_stance_force_n must be >= 0 N, got {self.min_stance_force_n}")
         if self.clearance_slots < 1:

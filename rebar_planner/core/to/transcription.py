@@ -130,24 +130,27 @@ class TransitionProblem:
         plane_mat = cs.reshape(planes, 4, self.M)
         clearance = (swing.T @ plane_mat[:3, :]).T - plane_mat[3, :].T
         hold = swing - g["lift_off"]  # zero while the swing foot still stands (the support phase)
-        knot = cs.Function("to_knot", [x, planes, gp], [stance, clearance, hold],
-                           ["x", "planes", "gp"], ["stance", "clearance", "hold"], opts)
         chi = x[L.coparameter]
         landing = swing - (g["a"] + chi * (g["b"] - g["a"]))
+        approach = landing[:2]  # zero while the swing foot comes straight down onto its landing point
+        knot = cs.Function("to_knot", [x, planes, gp], [stance, clearance, hold, approach],
+                           ["x", "planes", "gp"], ["stance", "clearance", "hold", "approach"], opts)
         terminal = cs.Function("to_terminal", [x, gp], [landing], ["x", "gp"], ["landing"],
                                {"cse": True, "is_diff_in": [True, False]})
         # Constraint curvature for the exact Lagrangian Hessian; friction is linear in u and adds none.
         lam_dynamics, lam_stance = cs.SX.sym("lam_dynamics", L.nx), cs.SX.sym("lam_stance", 9)
         lam_clearance, lam_landing = cs.SX.sym("lam_clearance", self.M), cs.SX.sym("lam_landing", 3)
-        lam_hold = cs.SX.sym("lam_hold", 3)
+        lam_hold, lam_approach = cs.SX.sym("lam_hold", 3), cs.SX.sym("lam_approach", 2)
         z = cs.vertcat(x, u)
         stage_curvature = cs.Function(
             "to_stage_curvature", [x, u, gp, lam_dynamics], [cs.hessian(cs.dot(lam_dynamics, x_next), z)[0]],
             ["x", "u", "gp", "lam"], ["hess"], {"cse": True})
+        knot_lagrangian = (cs.dot(lam_stance, stance) + cs.dot(lam_clearance, clearance) + cs.dot(lam_hold, hold)
+                           + cs.dot(lam_approach, approach))
         knot_curvature = cs.Function(
-            "to_knot_curvature", [x, planes, gp, lam_stance, lam_clearance, lam_hold],
-            [cs.hessian(cs.dot(lam_stance, stance) + cs.dot(lam_clearance, clearance) + cs.dot(lam_hold, hold), x)[0]],
-            ["x", "planes", "gp", "lam_stance", "lam_clearance", "lam_hold"], ["hess"], {"cse": True})
+            "to_knot_curvature", [x, planes, gp, lam_stance, lam_clearance, lam_hold, lam_approach],
+            [cs.hessian(knot_lagrangian, x)[0]],
+            ["x", "planes", "gp", "lam_stance", "lam_clearance", "lam_hold", "lam_approach"], ["hess"], {"cse": True})
         terminal_curvature = cs.Function(
             "to_terminal_curvature", [x, gp, lam_landing], [cs.hessian(cs.dot(lam_landing, landing), x)[0]],
             ["x", "gp", "lam"], ["hess"], {"cse": True})
@@ -165,7 +168,7 @@ class TransitionProblem:
         GP = cs.MX.sym("gp", self.n_global)
         Xs, Us = cs.horzcat(*X[:N]), cs.horzcat(*U)
         x_next, friction = self.stage_fn.map(N, "serial")(Xs, Us, GP)
-        stance, clearance, hold = self.knot_fn.map(N, "serial")(cs.horzcat(*X[1:]), PLANES[:, 1:], GP)
+        stance, clearance, hold, approach = self.knot_fn.map(N, "serial")(cs.horzcat(*X[1:]), PLANES[:, 1:], GP)
         landing = self.terminal_fn(X[N], GP)
         weights = self._weights(GP)
         cost = (cs.sum2(weights["Q"].T @ (Xs - XDES[:, :N]) ** 2) + cs.sum2(weights["R"].T @ Us ** 2)
@@ -177,11 +180,11 @@ class TransitionProblem:
             g += [X[k + 1] - x_next[:, k], friction[:, k]]
             self.g_kinds += [("dynamics", nx), ("friction", FRICTION_ROWS)]
             if k > 0:
-                g += [stance[:, k - 1], clearance[:, k - 1], hold[:, k - 1]]
-                self.g_kinds += [("stance", 9), ("clearance", M), ("hold", 3)]
+                g += [stance[:, k - 1], clearance[:, k - 1], hold[:, k - 1], approach[:, k - 1]]
+                self.g_kinds += [("stance", 9), ("clearance", M), ("hold", 3), ("approach", 2)]
         w.append(X[N])
-        g += [stance[:, N - 1], clearance[:, N - 1], hold[:, N - 1], landing]
-        self.g_kinds += [("stance", 9), ("clearance", M), ("hold", 3), ("landing", 3)]
+        g += [stance[:, N - 1], clearance[:, N - 1], hold[:, N - 1], approach[:, N - 1], landing]
+        self.g_kinds += [("stance", 9), ("clearance", M), ("hold", 3), ("approach", 2), ("landing", 3)]
         self.n_w = N * (nx + nu) + nx
         self.p_sizes = (nx * (N + 1), 4 * M * (N + 1), self.n_global)
         self._gp_symbol = GP
@@ -232,7 +235,8 @@ class TransitionProblem:
         stage = cs.horzsplit(stage_fn.map(N, "serial")(cs.horzcat(*X[:N]), cs.horzcat(*U), gp, -columns("dynamics")),
                              nx + nu)
         knot = cs.horzsplit(knot_fn.map(N, "serial")(cs.horzcat(*X[1:]), planes[:, 1:], gp, columns("stance"),
-                                                       columns("clearance"), columns("hold")), nx)
+                                                       columns("clearance"), columns("hold"), columns("approach")),
+                            nx)
         terminal = terminal_fn(X[N], gp, columns("landing"))
         blocks = [stage[0]] + [stage[k] + cs.diagcat(knot[k - 1], cs.MX(nu, nu)) for k in range(1, N)]
         blocks.append(knot[N - 1] + terminal)
@@ -260,11 +264,12 @@ class TransitionProblem:
         planes = cs.reshape(self.p_symbol[xdes_size:xdes_size + planes_size], 4 * M, N + 1)[:, 1:]
         gp = self._gp_symbol
         x_next, friction = self.stage_fn.map(N, "serial")(Xs, Us, gp)
-        stance, clearance, hold = self.knot_fn.map(N, "serial")(cs.horzcat(*X[1:]), planes, gp)
+        stance, clearance, hold, approach = self.knot_fn.map(N, "serial")(cs.horzcat(*X[1:]), planes, gp)
         stage = self.stage_fn.jacobian().map(N, "serial")(
             x=Xs, u=Us, gp=gp, out_x_next=x_next, out_friction=friction)
         knot = self.knot_fn.jacobian().map(N, "serial")(
-            x=cs.horzcat(*X[1:]), planes=planes, gp=gp, out_stance=stance, out_clearance=clearance, out_hold=hold)
+            x=cs.horzcat(*X[1:]), planes=planes, gp=gp, out_stance=stance, out_clearance=clearance, out_hold=hold,
+            out_approach=approach)
         landing = self.terminal_fn(X[N], gp)
         landing_x = self.terminal_fn.jacobian()(x=X[N], gp=gp, out_landing=landing)["jac_landing_x"]
 
@@ -274,7 +279,7 @@ class TransitionProblem:
         dyn_x, dyn_u = blocks(stage["jac_x_next_x"], nx), blocks(stage["jac_x_next_u"], nu)
         fric_x, fric_u = blocks(stage["jac_friction_x"], nx), blocks(stage["jac_friction_u"], nu)
         stance_x, clear_x = blocks(knot["jac_stance_x"], nx), blocks(knot["jac_clearance_x"], nx)
-        hold_x = blocks(knot["jac_hold_x"], nx)
+        hold_x, approach_x = blocks(knot["jac_hold_x"], nx), blocks(knot["jac_approach_x"], nx)
         identity = cs.MX(cs.DM.eye(nx))
         rows, values = [], []
         for k in range(N):  # the constraint order of _build_nlp
@@ -282,15 +287,15 @@ class TransitionProblem:
                     cs.horzcat(fric_x[k], fric_u[k], cs.MX(FRICTION_ROWS, nx))]
             if k > 0:
                 band += [cs.horzcat(stance_x[k - 1], cs.MX(9, nu + nx)), cs.horzcat(clear_x[k - 1], cs.MX(M, nu + nx)),
-                         cs.horzcat(hold_x[k - 1], cs.MX(3, nu + nx))]
+                         cs.horzcat(hold_x[k - 1], cs.MX(3, nu + nx)), cs.horzcat(approach_x[k - 1], cs.MX(2, nu + nx))]
             band = cs.vertcat(*band)
             left, right = k * (nx + nu), self.n_w - (k + 1) * (nx + nu) - nx
             rows.append(cs.horzcat(cs.MX(band.shape[0], left), band, cs.MX(band.shape[0], right)))
             values += [X[k + 1] - x_next[:, k], friction[:, k]]
-            values += [stance[:, k - 1], clearance[:, k - 1], hold[:, k - 1]] if k else []
-        last = cs.vertcat(stance_x[N - 1], clear_x[N - 1], hold_x[N - 1], landing_x)
+            values += [stance[:, k - 1], clearance[:, k - 1], hold[:, k - 1], approach[:, k - 1]] if k else []
+        last = cs.vertcat(stance_x[N - 1], clear_x[N - 1], hold_x[N - 1], approach_x[N - 1], landing_x)
         rows.append(cs.horzcat(cs.MX(last.shape[0], N * (nx + nu)), last))
-        values += [stance[:, N - 1], clearance[:, N - 1], hold[:, N - 1], landing]
+        values += [stance[:, N - 1], clearance[:, N - 1], hold[:, N - 1], approach[:, N - 1], landing]
         return cs.Function("to_constraint_jacobian", [self.w_symbol, self.p_symbol],
                            [cs.vertcat(*values), cs.vertcat(*rows)], ["x", "p"], ["g", "jac_g_x"])
 
@@ -310,7 +315,8 @@ class TransitionProblem:
 
         Through the support phase (knots up to ``support_knots``) the swing foot holds its lift-off
         point and its force keeps to its pyramid; after lift-off its force is zero (variable bounds)
-        and its pyramid rows are free. Its clearance counts from lift-off: at touch-down it keeps
+        and its pyramid rows are free. Over its last ``approach_knots`` it comes straight down: its
+        horizontal position is its landing point's. Its clearance counts from lift-off: at touch-down it keeps
         ``landing_clearance_m`` from everything but its bar, and ``swing_clearance_m`` from everything
         while it is ``swing_clearance_knots`` from both ends of its flight.
         """
@@ -336,6 +342,11 @@ class TransitionProblem:
                     lower[:] = p.swing_clearance_m
             elif kind == "hold":
                 if knot <= lift_off:
+                    upper = np.zeros(size)
+                else:
+                    lower[:] = -np.inf
+            elif kind == "approach":
+                if self.N - p.approach_knots <= knot < self.N:  # the landing row holds at N itself
                     upper = np.zeros(size)
                 else:
                     lower[:] = -np.inf
