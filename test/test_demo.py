@@ -316,11 +316,6 @@ def test_execution_tracks_a_hand_built_crawl_in_the_simulator_and_records_it(tmp
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="known failure, not hidden: accumulation reaches the goal and the plan "
-                                       "passes the independent check, but the demo's plan falls in the simulator "
-                                       "(the plans stand on a diagonal at every diagonal switch of the crawl; three "
-                                       "of six walk in process, none reliably: issue #6); strict, so the day it "
-                                       "passes this mark must go")
 def test_demo_end_to_end_accumulates_plans_executes_and_reports(tmp_path):
     out = tmp_path / "demo"
     done = _demo(out, "--trials", "10")
