@@ -293,7 +293,8 @@ def test_execution_tracks_a_hand_built_crawl_in_the_simulator_and_records_it(tmp
     assert feedback and max(feedback) > 0.9 * trajectory.duration_s
     assert result.tracking is not None
     assert result.tracking.base_position_rms_m < 0.02
-    assert result.tracking.duration_s == pytest.approx(trajectory.duration_s, abs=0.05)
+    held = ex.ExecutionParameters().last_knot_hold_s  # the last knot is held, and tracked, after the plan
+    assert result.tracking.duration_s == pytest.approx(trajectory.duration_s + held, abs=0.05)
     assert [landing.leg for landing in result.tracking.landings] == ["RL", "FL", "RR", "FR"]
     assert [landing.bar_id for landing in result.tracking.landings] == [6, 6, 4, 4]
     assert result.tracking.max_landing_lateral_error_m < 0.02

@@ -1,7 +1,8 @@
 """The TO's reference x_des (paper section IV-C): contact projection, then swing-foot splines.
 
 A transition may open with a support phase (``StepShape.support_knots``): the swing foot stays
-on its lift-off point while the body starts to move, then follows its spline.
+on its lift-off point while the body starts to move, then follows its spline, the last
+``StepShape.approach_knots`` of it straight down onto the landing point.
 
 A sampled configuration is projected onto the source mode (stance feet on their bar
 points, the swing foot at its lift-off point) and onto the destination mode (the landing

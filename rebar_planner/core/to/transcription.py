@@ -4,8 +4,9 @@ Built once per robot and parameter set (a ``TransitionProblem``); each solve onl
 numeric parameters (x_des, footholds, landing bar, clearance half-spaces) and bounds
 (x0, which foot swings). A transition opens with a support phase of ``support_knots`` in which
 the swing foot still stands and bears weight (four feet down, so the CoM can cross into the
-next support triangle), then the foot lifts off. Per-stage functions are SX, mapped over the horizon; the NLP is
-MX with decision variables interleaved stage by stage ``[x0, u0, x1, ..., xN]``, as fatrop
+next support triangle), then the foot lifts off, and over its last ``approach_knots`` it comes
+straight down. Per-stage functions are SX, mapped over the horizon; the NLP is MX with decision
+variables interleaved stage by stage ``[x0, u0, x1, ..., xN]``, as fatrop
 needs. State ``x = [h (6), p_b (3), euler_zyx (3), q_j (nj), chi (1)]``, input
 ``u = [f (4 x 3), v_j (nj)]``; the landing coparameter chi rides in the state (chi' = 0).
 """
@@ -300,7 +301,8 @@ class TransitionProblem:
                            [cs.vertcat(*values), cs.vertcat(*rows)], ["x", "p"], ["g", "jac_g_x"])
 
     def multiplier_rows(self) -> dict[str, np.ndarray]:
-        """Rows of g by kind, (blocks, size): dynamics per stage, stance and clearance per knot 1..N, landing."""
+        """Rows of g by kind, (blocks, size): dynamics and friction per stage, stance, clearance, hold and
+        approach per knot 1..N, landing."""
         rows: dict[str, list[np.ndarray]] = {}
         start = 0
         for kind, size in self.g_kinds:
