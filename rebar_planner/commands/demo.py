@@ -233,7 +233,9 @@ def run(args: argparse.Namespace) -> int:
         trajectory = trajectory_from_msg(state["plan"].trajectory)
         ex.start_execution_nodes(harness, None if run_.ok("planning stack") else grid_file)
         params = ex.ExecutionParameters(max_run_timeout_wall_s=max(run_.left_s() - 30.0, 30.0))
-        with tqdm(total=round(trajectory.duration_s, 2), desc="executing in the simulator", unit="sim s") as pbar:
+        held_s = (params.first_knot_hold_s if params.start_at_first_knot else 0.0) + params.last_knot_hold_s
+        run_s = trajectory.duration_s + held_s  # the executed goal: the plan with its holds
+        with tqdm(total=round(run_s, 2), desc="executing in the simulator", unit="sim s") as pbar:
             def on_feedback(time_from_start_s: float, error_m: float) -> None:
                 pbar.n = round(time_from_start_s, 2)
                 pbar.set_postfix(error_mm=f"{1e3 * error_m:.1f}", refresh=True)

@@ -6,7 +6,9 @@ Subscribes ``/rebar_grid`` and ``/torso_path`` (latched). Serves ``/plan``
 transition). Publishes the latest lead on ``/contact_plan`` and ``/contact_plan/markers``,
 a planned trajectory on ``/whole_body_trajectory`` (all latched) and each trial on
 ``/trial_report``. Transitions go to every SolveTransition server that is up. Experience
-lives in an SQLite store that survives restarts and crashes.
+lives in an SQLite store that survives restarts and crashes; a trial that reaches the goal
+keeps its plan there, and ``/plan`` answers with the best one for the same request (or
+re-plans when there is none, or with ``reuse_stored_plans`` false).
 """
 
 from __future__ import annotations
