@@ -47,16 +47,12 @@ FOOTFALL = tuple(load_search_parameters(ROOT / "config/params/search.yaml").mode
 
 
 def write_plan_dir(out: Path, lead: Lead, grid, segments: list[WholeBodyTrajectory]) -> Path:
-    """plan.json and trajectory.npz as `rebar plan` writes them (commands/plan.py: plan_document, np.savez)."""
+    """plan.json and trajectory.npz as `rebar plan` writes them (commands/plan.py: plan_document, save_npz)."""
     from rebar_planner.nodes.conversions import lead_to_msg
 
     out.mkdir(parents=True, exist_ok=True)
     (out / "plan.json").write_text(json.dumps(plan_document(SimpleNamespace(plan=lead_to_msg(lead, grid))), indent=2))
-    t = WholeBodyTrajectory.concatenate(segments)
-    np.savez(out / "trajectory.npz", time_s=t.time_s, base_pose=t.base_pose, joint_positions=t.joint_positions,
-             momentum=t.momentum, joint_velocities=t.joint_velocities, contact_forces=t.contact_forces,
-             foot_positions=t.foot_positions, contact=t.contact, segment_starts=np.asarray(t.segment_starts),
-             joint_names=np.asarray(t.joint_names))
+    WholeBodyTrajectory.concatenate(segments).save_npz(out / "trajectory.npz")
     return out
 
 

@@ -42,7 +42,7 @@ from rebar_planner.core.modes import LEGS, Foothold, Mode, ModeFamily
 from rebar_planner.core.robot import RobotModel
 from rebar_planner.core.to.check import dynamics_defect, support_knots
 from rebar_planner.core.to.clearance import bar_body
-from rebar_planner.core.trajectory import WholeBodyTrajectory
+from rebar_planner.core.trajectory import ARRAYS, WholeBodyTrajectory
 
 PLAN_FILE = "plan.json"
 TRAJECTORY_FILE = "trajectory.npz"
@@ -52,8 +52,6 @@ DYNAMICS, FRICTION, SWING_FORCE = "dynamics", "friction_cone", "swing_force"
 GRID = "grid"
 CHECKS: tuple[str, ...] = (FOOTHOLD, CLEARANCE, SEQUENCE, DYNAMICS, FRICTION, SWING_FORCE)
 
-_TRAJECTORY_ARRAYS = ("time_s", "base_pose", "joint_positions", "momentum", "joint_velocities", "contact_forces",
-                      "foot_positions", "contact")
 _BAR_SEARCH_MARGIN_M = 0.05  # bars farther than this from the swing foot are not passed to coal
 
 
@@ -187,10 +185,10 @@ def read_trajectory(path: str | Path) -> WholeBodyTrajectory:
     """The whole-body trajectory of ``rebar plan`` (np.savez arrays, one per field)."""
     try:
         with np.load(path, allow_pickle=False) as data:
-            missing = [name for name in (*_TRAJECTORY_ARRAYS, "segment_starts") if name not in data]
+            missing = [name for name in (*ARRAYS, "segment_starts") if name not in data]
             if missing:
                 raise PlanFileError(f"{path}: missing arrays {missing}")
-            arrays = {name: np.asarray(data[name]) for name in _TRAJECTORY_ARRAYS}
+            arrays = {name: np.asarray(data[name]) for name in ARRAYS}
             segment_starts = [int(s) for s in data["segment_starts"]]
             joint_names = [str(n) for n in data["joint_names"]] if "joint_names" in data else []
     except (OSError, ValueError) as exc:

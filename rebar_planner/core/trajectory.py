@@ -14,7 +14,8 @@ from typing import BinaryIO
 import numpy as np
 
 ARRAYS = ("time_s", "base_pose", "joint_positions", "momentum", "joint_velocities", "contact_forces",
-          "foot_positions", "contact")
+          "foot_positions", "contact")  # the per-knot fields
+_PER_KNOT = ARRAYS[1:]  # ... after the knot times
 
 
 @dataclass
@@ -34,8 +35,7 @@ class WholeBodyTrajectory:
 
     def __post_init__(self) -> None:
         k = len(self.time_s)
-        for name in ("base_pose", "joint_positions", "momentum", "joint_velocities",
-                     "contact_forces", "foot_positions", "contact"):
+        for name in _PER_KNOT:
             if len(getattr(self, name)) != k:
                 raise ValueError(f"trajectory field {name} has {len(getattr(self, name))} knots, expected {k}")
 
@@ -71,9 +71,7 @@ class WholeBodyTrajectory:
         if not parts:
             raise ValueError("no trajectory segments to concatenate")
         offset, times, starts = 0.0, [], []
-        chunks: dict[str, list[np.ndarray]] = {n: [] for n in (
-            "base_pose", "joint_positions", "momentum", "joint_velocities", "contact_forces",
-            "foot_positions", "contact")}
+        chunks: dict[str, list[np.ndarray]] = {n: [] for n in _PER_KNOT}
         count = 0
         for i, part in enumerate(parts):
             end = part.knots if i == len(parts) - 1 else part.knots - 1
@@ -83,5 +81,5 @@ class WholeBodyTrajectory:
                 acc.append(getattr(part, name)[:end])
             count += end
             offset += float(part.time_s[-1] - part.time_s[0])
-        return WholeBodyTrajectory(np.concatenate(times), *(np.concatenate(chunks[n]) for n in chunks),
+        return WholeBodyTrajectory(np.concatenate(times), **{n: np.concatenate(c) for n, c in chunks.items()},
                                    joint_names=list(parts[0].joint_names), segment_starts=starts)

@@ -10,11 +10,8 @@ wrote test/data/plans/case1_seed<S> (S = 0, 3):
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 from pathlib import Path
-
-import numpy as np
 
 from rebar_planner.core.accumulate import AccumulateParameters, ExperienceAccumulator, TransitionOutcome
 from rebar_planner.core.experience import Experience, ExperienceParameters
@@ -88,8 +85,7 @@ def main() -> None:
     document, trajectory = found
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "plan.json").write_text(json.dumps(document, indent=1))
-    np.savez(args.out / "trajectory.npz", **{f.name: getattr(trajectory, f.name)
-                                            for f in dataclasses.fields(trajectory)})
+    trajectory.save_npz(args.out / "trajectory.npz")
 
 
 if __name__ == "__main__":
