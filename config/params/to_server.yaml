@@ -10,7 +10,6 @@
     knots: 50                        # N
     support_knots: 15                # first knots of a transition with the swing foot still down and bearing weight
     approach_knots: 5                # last knots of the flight straight down onto the landing point (x, y held)
-    body_blend_knots: 0              # x_des moves the body to its destination pose over this many knots (0: all)
     min_stance_force_n: 10.0         # every stance foot carries at least this (N): the CoP stays off the edges
     diagonal_margin_m: 0.02          # at a diagonal switch x_des stops this far inside the stance from the diagonal
     max_base_tilt_rad: 0.25          # base roll and pitch bound at every knot

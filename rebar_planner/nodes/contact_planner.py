@@ -179,12 +179,13 @@ class ContactPlannerNode(Node):
                 outcome = solve(source, destination, state)
             return outcome
 
+        guided = use_torso_path and torso_path is not None
+
         def report(record: TrialRecord) -> None:
-            self._publish_lead(grid, planner, use_torso_path and torso_path is not None)
+            self._publish_lead(grid, planner, guided)
             self._report_pub.publish(trial_report_msg(record))
             on_trial(record)
 
-        guided = use_torso_path and torso_path is not None
         return ExperienceAccumulator(
             grid, experience, planner.lead_search(torso_path), first_state_then,
             AccumulateParameters(cost_max=self.cost_max, use_torso_path=use_torso_path, run_name=run_name),

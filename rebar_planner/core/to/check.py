@@ -104,7 +104,8 @@ def check_transition(robot: RobotModel, grid: RebarGrid, source: Mode, destinati
                                                         trajectory.joint_velocities[k], feet - contact_offset,
                                                         float(dt[k]), gravity_mps2))
     if report.foothold_error_m > tol.foothold_m:
-        report.failures.append(f"stance foot {report.foothold_error_m:.2e} m off its bar point")
+        report.failures.append(f"stance foot (or the swing foot before lift-off) {report.foothold_error_m:.2e} m "
+                               f"off its bar point")
     if report.landing_error_m > tol.foothold_m:
         report.failures.append(f"landing foot {report.landing_error_m:.2e} m off its bar")
     if report.friction_violation_n > tol.force_n:

@@ -74,13 +74,11 @@ class LandingClearance:
 @dataclass(frozen=True)
 class StepShape:
     """How x_des spends a transition's knots: the first ``support_knots`` with the swing foot still
-    down, the last ``approach_knots`` straight down onto the landing point, the body at its
-    destination pose by knot ``body_blend_knots`` (0: the last), and at a diagonal switch the CoM
-    ``diagonal_margin_m`` (m) inside the stance (core/balance.py)."""
+    down, the last ``approach_knots`` straight down onto the landing point, and at a diagonal
+    switch the CoM ``diagonal_margin_m`` (m) inside the stance (core/balance.py)."""
 
     support_knots: int = 0
     approach_knots: int = 0
-    body_blend_knots: int = 0
     diagonal_margin_m: float = 0.0
 
 
@@ -196,10 +194,9 @@ def desired_trajectory(robot: RobotModel, grid: RebarGrid, geometry: TransitionG
                       swing_spline(lift_off, geometry.landing_target(chi), apex_height_m, knots - support,
                                    shape.approach_knots)])
     interp = ProjectionParameters(**{**params.__dict__, "max_iterations": 15, "tolerance_m": 1e-6})
-    body_knots = shape.body_blend_knots or knots
     qs = [q_start]
     for k in range(1, knots + 1):
-        s = min(k / body_knots, 1.0)
+        s = k / knots
         blend = 3.0 * s ** 2 - 2.0 * s ** 3
         guess = pin.interpolate(robot.model, q_start, destination.configuration, blend)
         guess[7:] = 0.5 * (guess[7:] + qs[-1][7:])  # keep the previous knot's leg posture as a seed

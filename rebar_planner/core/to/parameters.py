@@ -29,7 +29,6 @@ class TOParameters:
     # The last approach_knots of the flight come straight down onto the landing point (x, y held): a touch-down
     # a few ms early or late then still lands where planned.
     approach_knots: int = 5
-    body_blend_knots: int = 0  # x_des moves the body to its destination pose over this many knots; 0: all N
     # Each stance foot carries at least this normal force (N): keeps the centre of pressure off the support
     # polygon's edges, where the plans tipped as soon as tracking drifted. 0: the friction cone's f_z >= 0 only.
     min_stance_force_n: float = 10.0
@@ -90,8 +89,6 @@ class TOParameters:
             raise ValueError(f"diagonal_margin_m must be >= 0 m, and 0 without a support phase (the next "
                              f"transition would lift off with the CoM outside its stance), got "
                              f"{self.diagonal_margin_m} with support_knots {self.support_knots}")
-        if not 0 <= self.body_blend_knots <= self.knots:
-            raise ValueError(f"body_blend_knots must be in 0 .. {self.knots}, got {self.body_blend_knots}")
         if not 0.0 < self.max_base_tilt_rad < 1.5:
             raise ValueError(f"max_base_tilt_rad must be in (0, 1.5) rad, got {self.max_base_tilt_rad}")
         if not 0 <= self.approach_knots < self.knots - self.support_knots:

@@ -225,7 +225,7 @@ class TransitionSolver:
         en_route = bodies + landing_bar  # the swing must not pass through its own bar before it touches down
         radius = robot.config.foot_radius_m
         landing = LandingClearance(bodies, radius, p.landing_clearance_m, p.landing_search_step_m)
-        shape = StepShape(p.support_knots, p.approach_knots, p.body_blend_knots, p.diagonal_margin_m)
+        shape = StepShape(p.support_knots, p.approach_knots, p.diagonal_margin_m)
         desired = desired_trajectory(robot, grid, geometry, q0, p.knots, p.dt_s, p.swing_apex_height_m, rng,
                                      self.projection, balance=p.balance_com, landing=landing, shape=shape)
         if not desired.success:
