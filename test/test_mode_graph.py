@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -13,6 +14,7 @@ from rebar_planner.core.mode_graph import (
     ModeGraphParameters,
     NominalStance,
     fit_planar_placement,
+    heading_offset,
     to_base_frame,
 )
 from rebar_planner.core.modes import LEGS
@@ -39,20 +41,44 @@ def test_planar_placement_recovers_a_rigid_motion():
         assert to_base_frame(points, base, fitted_yaw) == pytest.approx(offsets, abs=1e-12)
 
 
-def test_slices_cover_every_bar_but_next_to_crossings(case1):
-    width, margin = case1.params.slice_width_m, case1.params.min_bar_clearance_m
-    dropped = 0
+def test_slices_cover_every_bar_but_next_to_crossings_and_obstacles(case1):
+    p = case1.params
+    width = p.slice_width_m
+    dropped_at_crossings = dropped_at_obstacles = 0
     for bar in case1.grid.bars:
         chis = case1.slice_chis[case1.slice_bar_ids == bar.id]
         n = math.ceil(bar.length_m / width - 1e-9)
         centres = (np.arange(n) + 0.5) / n
-        clearance = case1.bar_clearance(np.full(n, bar.id), bar.point_at(centres))
-        assert chis == pytest.approx(centres[clearance >= margin])
-        assert [case1.slice_index(bar.id, c) for c in chis] == list(np.flatnonzero(clearance >= margin))
-        if bar.start[2] > 0.0:  # the upper layer rests on the lower one: nothing lies above it
-            assert len(chis) == n
-        dropped += int(np.sum(clearance < margin))
-    assert dropped > 0  # the lower layer's slices beside each crossing
+        points = bar.point_at(centres)
+        beside_bar = case1.bar_clearance(np.full(n, bar.id), points) < p.min_bar_clearance_m
+        foot = points + np.array([0.0, 0.0, case1.stance.foot_above_bar_m])
+        radius = case1.stance.foot_above_bar_m - 0.5 * case1.grid.bar_diameter_m
+        under_obstacle = np.array([case1.grid.obstacle_clearance(c, radius) for c in foot]) \
+            < p.min_obstacle_clearance_m
+        kept = ~beside_bar & ~under_obstacle
+        assert chis == pytest.approx(centres[kept])
+        assert [case1.slice_index(bar.id, c) for c in chis] == list(np.flatnonzero(kept))
+        if bar.start[2] > 0.0:  # the upper layer rests on the lower one: no bar lies above it
+            assert not beside_bar.any()
+        dropped_at_crossings += int(beside_bar.sum())
+        dropped_at_obstacles += int((under_obstacle & ~beside_bar).sum())
+    assert dropped_at_crossings > 0  # the lower layer's slices beside each crossing
+    assert dropped_at_obstacles > 0  # case 1's low obstacles rest on bars
+
+
+def test_no_foothold_on_a_bar_under_a_barrier(robot_and_reach):
+    robot, reach = robot_and_reach
+    grid = load_grid(GRIDS / "case3.yaml")
+    barrier = next(o for o in grid.obstacles if o.size[1] > 1.0)  # the low barrier across the mat
+    covered = [b for b in grid.bars if abs(b.start[0] - barrier.center[0]) < 1e-6 and b.start[0] == b.end[0]]
+    assert covered, "case 3's barrier lies along a bar"
+    graph = ModeGraph.for_robot(grid, robot, reach)
+    for bar in covered:
+        chis = graph.slice_chis[graph.slice_bar_ids == bar.id]
+        ys = bar.point_at(chis)[:, 1]
+        half = 0.5 * barrier.size[1]
+        assert not np.any((ys > barrier.center[1] - half) & (ys < barrier.center[1] + half))
+        assert len(chis) < math.ceil(bar.length_m / graph.params.slice_width_m - 1e-9)
 
 
 def test_bar_clearance_of_a_foot_beside_a_crossing(case1):
@@ -98,7 +124,8 @@ def test_start_mode_is_the_snapped_nominal_stance(case1, robot_and_reach):
 
 def _touchdown_reachable(graph, reach, points_xy, swing: int, source_yaw: float):
     """Independent check: fit the base to four footholds, test each foot's superquadric, the
-    landing foot's distance to the others, leg order (no crossing) and the turn."""
+    landing foot's distance to the others, leg order (no crossing), the turn and the heading
+    (case 1 starts and ends at yaw 0)."""
     p = graph.params
     base, yaw = fit_planar_placement(points_xy, graph.stance.foot_offsets_xy)
     local = to_base_frame(points_xy, base, yaw)
@@ -112,7 +139,7 @@ def _touchdown_reachable(graph, reach, points_xy, swing: int, source_yaw: float)
     if min(local[fl, 1], local[rl, 1]) - max(local[fr, 1], local[rr, 1]) < p.min_left_right_gap_m:
         return False
     turn = abs((float(yaw) - source_yaw + np.pi) % (2 * np.pi) - np.pi)
-    return turn <= p.max_yaw_step_rad
+    return turn <= p.max_yaw_step_rad and abs(float(yaw)) <= p.max_heading_offset_rad
 
 
 def test_successors_are_exactly_the_reachable_landings(case1, robot_and_reach):
@@ -147,6 +174,34 @@ def test_successors_are_exactly_the_reachable_landings(case1, robot_and_reach):
             for i in common:  # the feet that stay keep bar and coparameter exactly
                 assert dest.bars[i] == node.bars[i] and dest.chis[i] == node.chis[i]
         node = max(succ.nodes, key=lambda n: graph.com(n)[0])  # walk forward
+
+
+def test_heading_offset_is_the_distance_outside_the_start_to_goal_arc():
+    assert heading_offset(np.array([0.0, 0.3, -0.3]), 0.0, 0.0) == pytest.approx([0.0, 0.3, 0.3])
+    # inside the arc from 0 to 1 rad there is no offset; outside, the distance to its nearer end
+    assert heading_offset(np.array([0.5, 1.2, -0.2]), 0.0, 1.0) == pytest.approx([0.0, 0.2, 0.2])
+    # the shorter arc across +-pi: from 3.0 to -3.0 rad passes through pi, not through 0
+    assert heading_offset(np.array([np.pi, 0.0]), 3.0, -3.0) == pytest.approx([0.0, 3.0])
+
+
+def test_a_wider_heading_window_lets_the_body_turn_further(case1):
+    """The window bounds every touch-down yaw of a walk; widening it admits more landings."""
+    wide = ModeGraph(case1.grid, case1.stance, case1.reachability,
+                     dataclasses.replace(case1.params, max_heading_offset_rad=3.0))
+    node, wide_node = case1.start_node(), wide.start_node()
+    narrow_count, wide_count = 0, 0
+    for _ in range(4):
+        succ, wide_succ = case1.successors(node), wide.successors(wide_node)
+        assert set(succ.nodes) <= set(wide_succ.nodes)
+        narrow_count, wide_count = narrow_count + len(succ.nodes), wide_count + len(wide_succ.nodes)
+        src = case1.data(node)
+        for dest in succ.nodes:
+            touch = src.points.copy()
+            touch[node.swing] = case1.data(dest).points[node.swing]
+            _, yaw = fit_planar_placement(touch[:, :2], case1.stance.foot_offsets_xy)
+            assert abs(float(yaw)) <= case1.params.max_heading_offset_rad + 1e-9
+        node = wide_node = max(succ.nodes, key=lambda n: case1.com(n)[0])
+    assert wide_count > narrow_count
 
 
 def test_successor_arrays_match_the_modes(case1):

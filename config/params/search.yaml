@@ -24,7 +24,9 @@
       min_front_rear_gap_m: 0.2    # at touch-down, front feet stay this far ahead of the rear feet
       min_left_right_gap_m: 0.15   # ... and left feet this far left of the right feet
       max_yaw_step_rad: 0.25       # the fitted torso yaw turns at most this much per transition
+      max_heading_offset_rad: 0.35 # ... and stays this close to the arc from the start yaw to the goal yaw (ours)
       min_bar_clearance_m: 0.005   # a foothold's foot sphere keeps this far from every other bar (crossings)
+      min_obstacle_clearance_m: 0.003  # ... and this far from every obstacle: no footholds under one (ours)
     search:
       w_D: 0.2                     # experience distribution weight (ours: D reaches ~1 after failures)
       w_d: 1.0                     # CoM distance weight, per m

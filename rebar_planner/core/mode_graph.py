@@ -48,7 +48,9 @@ class ModeGraphParameters:
     min_front_rear_gap_m: float = 0.2  # at touch-down, front feet stay this far ahead of rear feet (base x)
     min_left_right_gap_m: float = 0.15  # ... and left feet this far left of right feet (base y)
     max_yaw_step_rad: float = 0.25  # the fitted torso yaw turns at most this much per transition
+    max_heading_offset_rad: float = 0.35  # ... and stays this close to the arc from the start to the goal yaw
     min_bar_clearance_m: float = 0.005  # a foothold's foot sphere keeps this far from every other bar
+    min_obstacle_clearance_m: float = 0.003  # ... and this far from every obstacle (no footholds under one)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any] | None) -> ModeGraphParameters:
@@ -68,7 +70,8 @@ class ModeGraphParameters:
         if sorted(seq) != sorted(LEGS):
             raise ValueError(f"footfall_sequence must name each of {LEGS} once, got {seq}")
         for name in ("slice_width_m", "goal_tolerance_m", "max_com_step_m", "min_foot_separation_m",
-                     "min_front_rear_gap_m", "min_left_right_gap_m", "max_yaw_step_rad", "min_bar_clearance_m"):
+                     "min_front_rear_gap_m", "min_left_right_gap_m", "max_yaw_step_rad", "max_heading_offset_rad",
+                     "min_bar_clearance_m", "min_obstacle_clearance_m"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
                 raise ValueError(f"mode_graph.{name} must be a positive number, got {value!r}")
@@ -111,6 +114,20 @@ def fit_planar_placement(footholds_xy: np.ndarray, offsets_xy: np.ndarray) -> tu
     c, s = np.cos(yaw), np.sin(yaw)
     base = p_mean - np.stack([c * o_mean[0] - s * o_mean[1], s * o_mean[0] + c * o_mean[1]], axis=-1)
     return base, yaw
+
+
+def wrap_angle(angle: np.ndarray | float) -> np.ndarray:
+    """Angle(s) wrapped into [-pi, pi), rad."""
+    return (np.asarray(angle, dtype=float) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def heading_offset(yaw: np.ndarray, start_yaw: float, goal_yaw: float) -> np.ndarray:
+    """How far (rad) each yaw lies outside the shorter arc from ``start_yaw`` to ``goal_yaw``."""
+    span = float(wrap_angle(goal_yaw - start_yaw))
+    along = wrap_angle(np.asarray(yaw, dtype=float) - start_yaw)
+    inside = (along >= min(0.0, span)) & (along <= max(0.0, span))
+    to_ends = np.minimum(np.abs(along), np.abs(wrap_angle(along - span)))
+    return np.where(inside, 0.0, to_ends)
 
 
 def to_base_frame(points_xy: np.ndarray, base_xy: np.ndarray, yaw: np.ndarray) -> np.ndarray:
@@ -191,6 +208,7 @@ class ModeGraph:
         for name, pose in (("start", start), ("goal", goal)):
             if not all(math.isfinite(v) for v in (pose.x, pose.y, pose.yaw)):
                 raise ValueError(f"{name} pose must be finite, got ({pose.x}, {pose.y}, {pose.yaw})")
+        self._heading_arc = (start.yaw, goal.yaw)  # rad; a lead's torso yaw stays near this arc
         self.start_footholds = self.snap_stance(start.x, start.y, start.yaw)
         self.goal_footholds = self.snap_stance(goal.x, goal.y, goal.yaw)
         self.goal_com = self._com_of(self._foothold_points(self.goal_footholds), np.ones(4, dtype=bool))[0]
@@ -205,7 +223,8 @@ class ModeGraph:
             chis.append(centres)
             points.append(bar.point_at(centres))
         bar_ids, chis, points = np.concatenate(bar_ids).astype(int), np.concatenate(chis), np.concatenate(points)
-        clear = self.bar_clearance(bar_ids, points) >= self.params.min_bar_clearance_m
+        clear = ((self.bar_clearance(bar_ids, points) >= self.params.min_bar_clearance_m)
+                 & (self.obstacle_clearance(points) >= self.params.min_obstacle_clearance_m))
         self.slice_bar_ids, self.slice_chis, self.slice_points = bar_ids[clear], chis[clear], points[clear]
         self._bar_start = np.array([bar.start for bar in self.grid.bars])
         self._bar_end = np.array([bar.end for bar in self.grid.bars])
@@ -225,6 +244,16 @@ class ModeGraph:
             distance = bar.distance_to(centres) - 0.5 * bar.diameter_m - foot_radius
             gap = np.where(bar_ids == bar.id, gap, np.minimum(gap, distance))
         return gap
+
+    def obstacle_clearance(self, points: np.ndarray) -> np.ndarray:
+        """Gap (m) between the foot sphere resting on each bar-axis point and the nearest obstacle.
+
+        A bar under an obstacle (a barrier laid across the mat) is no foothold: no swing can
+        land there, and the experience would only learn that one failed attempt at a time.
+        """
+        foot_radius = self.stance.foot_above_bar_m - 0.5 * self.grid.bar_diameter_m
+        centres = points + np.array([0.0, 0.0, self.stance.foot_above_bar_m])
+        return np.array([self.grid.obstacle_clearance(c, foot_radius) for c in centres])
 
     def slice_index(self, bar_id: int, coparameter: float) -> int:
         """Index of the slice of bar ``bar_id`` that holds ``coparameter``."""
@@ -345,9 +374,10 @@ class ModeGraph:
         touch[:, swing] = self.slice_points[candidates]
         base, yaw = fit_planar_placement(touch[..., :2], self.stance.foot_offsets_xy)
         local = to_base_frame(touch[..., :2], base, yaw)
-        turn = np.abs(np.angle(np.exp(1j * (yaw - src.yaw))))
+        turn = np.abs(wrap_angle(yaw - src.yaw))
         reachable = (inside_regions(self._regions, local) & self._stance_is_sound(touch, local, swing)
-                     & (turn <= self.params.max_yaw_step_rad))
+                     & (turn <= self.params.max_yaw_step_rad)
+                     & (heading_offset(yaw, *self._heading_arc) <= self.params.max_heading_offset_rad))
         candidates, touch = candidates[reachable], touch[reachable]
         if len(candidates) == 0:
             return self._empty()
