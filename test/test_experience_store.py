@@ -175,16 +175,26 @@ def test_export_and_import_round_trip_without_duplicates(tmp_path, grid):
         for _ in range(4):
             store.record_update(key, *attempt(rng))
         store.record_trial(key, "default", {"index": 0, "path_cost": None}, [attempt(rng)])
+        plan = StoredPlan("q", 2.5, {"modes": [1, 2]}, bytes(range(256)) * 3)
+        store.record_trial(key, "default", {"index": 1, "path_cost": 2.5}, [attempt(rng)], plan)
         exported = store.export_json()
     text = json.dumps(exported, allow_nan=False)  # costs of +inf are written as null
     with ExperienceStore(tmp_path / "b.db") as store:
-        assert store.import_json(json.loads(text)) == {"updates": 5, "trials": 1}
-        assert store.import_json(json.loads(text)) == {"updates": 0, "trials": 0}
+        assert store.import_json(json.loads(text)) == {"updates": 6, "trials": 2, "plans": 1}
+        assert store.import_json(json.loads(text)) == {"updates": 0, "trials": 0, "plans": 0}
         assert store.export_json() == exported
+        assert store.best_plan(key, "q") == StoredPlan("q", 2.5, {"modes": [1, 2]}, bytes(range(256)) * 3,
+                                                       "default", 1)
         with pytest.raises(ExperienceStoreError, match="format"):
             store.import_json({"format": "something else"})
         with pytest.raises(ExperienceStoreError, match="malformed"):
             store.import_json({"format": exported["format"], "experiences": [{"robot": "go1"}]})
+        broken = json.loads(text)
+        broken["experiences"][0]["plans"][0]["trajectory_npz_base64"] = "not base64!"
+        broken["experiences"][0]["plans"][0]["index"] = 7
+        with pytest.raises(ExperienceStoreError, match="malformed"):
+            store.import_json(broken)
+        assert len(store.trials(key, "default")) == 2  # the refused import wrote nothing
 
 
 WRITER = textwrap.dedent("""

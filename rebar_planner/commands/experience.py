@@ -17,7 +17,7 @@ def register(subparsers) -> None:
     info.add_argument("--experience", required=True, type=Path, metavar="DB", help="experience database (SQLite)")
     info.add_argument("--json", action="store_true", help="print the summary as JSON")
     info.set_defaults(func=run_info)
-    export = actions.add_parser("export", help="write every attempt and trial record as one JSON file")
+    export = actions.add_parser("export", help="write every attempt, trial record and stored plan as one JSON file")
     export.add_argument("--experience", required=True, type=Path, metavar="DB", help="experience database (SQLite)")
     export.add_argument("--out", required=True, metavar="FILE", help="JSON file to write ('-' for stdout)")
     export.set_defaults(func=run_export)

@@ -14,6 +14,8 @@ that was committed.
 
 from __future__ import annotations
 
+import base64
+import binascii
 import json
 import math
 import sqlite3
@@ -324,18 +326,24 @@ class ExperienceStore:
                       for run, idx, rec in self._query(
                           "SELECT run, trial_index, record FROM trials WHERE robot = ? AND grid = ? "
                           "ORDER BY run, trial_index", (robot, grid))]
-            out.append({"robot": robot, "grid": grid, "grid_name": name, "updates": updates, "trials": trials})
+            plans = [{"query": q, "run": run, "index": idx, "cost": cost, "lead": json.loads(lead),
+                      "trajectory_npz_base64": base64.b64encode(bytes(trajectory)).decode("ascii")}
+                     for q, run, idx, cost, lead, trajectory in self._query(
+                         "SELECT query, run, trial_index, cost, lead, trajectory FROM plans "
+                         "WHERE robot = ? AND grid = ? ORDER BY run, trial_index", (robot, grid))]
+            out.append({"robot": robot, "grid": grid, "grid_name": name, "updates": updates, "trials": trials,
+                        "plans": plans})
         return {"format": EXPORT_FORMAT, "schema_version": SCHEMA_VERSION, "experiences": out}
 
     def import_json(self, data: dict[str, Any]) -> dict[str, int]:
         """Merge an export into this store in one transaction; rows already present (same
-        update uid, same trial key) are skipped. Returns the counts added."""
+        update uid, same trial key, a plan of the same trial) are skipped. Returns the counts added."""
         if not isinstance(data, dict) or data.get("format") != EXPORT_FORMAT:
             raise ExperienceStoreError(f"not an experience export: format is {_get(data, 'format')!r}, "
                                        f"expected {EXPORT_FORMAT!r}")
         if int(data.get("schema_version", -1)) > SCHEMA_VERSION:
             raise ExperienceStoreError(f"export schema version {data['schema_version']} is newer than {SCHEMA_VERSION}")
-        added = {"updates": 0, "trials": 0}
+        added = {"updates": 0, "trials": 0, "plans": 0}
         try:
             with self._transaction() as db:
                 for scope in data["experiences"]:
@@ -356,7 +364,16 @@ class ExperienceStore:
                         self._insert_update(db, key, mode_from_dict(u["source"]), mode_from_dict(u["destination"]),
                                             cost, u.get("run"), u.get("trial_index"), uid=str(u["uid"]))
                         added["updates"] += 1
-        except (KeyError, TypeError, ValueError) as exc:
+                    for plan in scope.get("plans", []):  # exports of schema 1 have none
+                        cursor = db.execute(
+                            "INSERT OR IGNORE INTO plans (robot, grid, query, run, trial_index, cost, lead, "
+                            "trajectory, created_unix_s) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                            (key.robot, key.grid, str(plan["query"]), str(plan["run"]), int(plan["index"]),
+                             float(plan["cost"]), json.dumps(plan["lead"], allow_nan=False),
+                             sqlite3.Binary(base64.b64decode(plan["trajectory_npz_base64"], validate=True)),
+                             time.time()))
+                        added["plans"] += cursor.rowcount
+        except (KeyError, TypeError, ValueError, binascii.Error) as exc:
             raise ExperienceStoreError(f"malformed experience export: {type(exc).__name__}: {exc}") from None
         return added
 
