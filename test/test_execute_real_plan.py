@@ -1,11 +1,12 @@
 """Issue #6: accumulated case1 plans executed by MPC + WBC in the lockstep sim.
 
-Each plan (test/data/plans/case1_seed<S>, written by test/support/accumulated_plan.py: trial 2 of an
-in-process accumulation on case1, 22 modes, 21 transitions, 10.5 s) runs in process from its first knot
+Each plan (test/data/plans/case1_seed<S>, written by test/support/accumulated_plan.py: trial 1 of an
+in-process accumulation on case1, 21 modes, 20 transitions, 10.0 s) runs in process from its first knot
 after a 0.5 s hold, to its end. Issue #6 asks: no fall, every landing on its planned bar within 5 mm of the
 bar axis at touchdown, base position RMS below 2 cm. The plans' transitions open with a four-foot support
 phase and keep every stance foot loaded (TOParameters.support_knots, min_stance_force_n); before they did,
-three of six such plans fell at a diagonal switch.
+three of six such plans fell at a diagonal switch. Their forces keep to the controller's friction cone
+(mu 0.4): with the TO at mu 0.5, three of six plans had a stance foot slide off its bar.
 """
 
 from __future__ import annotations
@@ -41,13 +42,13 @@ def _no_fall(record: dict, plan) -> None:
 def test_plan_data_is_a_checked_case1_plan(robot, case1_grid, written_plan):
     plan = written_plan.trajectory
     assert not written_plan.mode_errors
-    assert len(written_plan.modes) == 22 and len(plan.segment_starts) == 21
-    assert plan.duration_s == pytest.approx(10.5)
+    assert len(written_plan.modes) == 21 and len(plan.segment_starts) == 20
+    assert plan.duration_s == pytest.approx(10.0)
     report = check_plan(written_plan, case1_grid, robot, TOParameters().friction_coefficient,
                         load_search_parameters().mode_graph.footfall_sequence)
     assert report.ok, report.failures
-    # Its forces use the TO's whole cone (mu 0.5, pyramid inscribed): more than the controller's own 0.4.
-    assert 0.4 < friction_demand(plan.contact_forces) <= 0.5 + 1e-3
+    # Its forces use the TO's whole cone (mu 0.4, pyramid inscribed), which is the controller's own.
+    assert 0.35 < friction_demand(plan.contact_forces) <= TOParameters().friction_coefficient + 1e-3
 
 
 @pytest.mark.slow
@@ -55,7 +56,7 @@ def test_plan_walks_to_its_end_with_every_landing_on_its_bar(robot, case1_grid, 
     plan = written_plan.trajectory
     record, _, report = run_plan_in_process(robot, case1_grid, plan, HOLD_S, settle_s=0.3)
     _no_fall(record, plan)
-    assert len(report.landings) == 21
+    assert len(report.landings) == 20
     for landing in report.landings:
         assert landing.lateral_error_m < MAX_LANDING_LATERAL_M, landing
     assert report.base_position_rms_m < MAX_BASE_RMS_M, report
@@ -63,6 +64,9 @@ def test_plan_walks_to_its_end_with_every_landing_on_its_bar(robot, case1_grid, 
 
 def test_execute_widens_the_friction_cones_to_the_reference_and_stand_restores_them(robot, written_plan):
     plan = written_plan.trajectory
+    greedy = plan.contact_forces.copy()
+    greedy[..., :2] *= 1.2  # a reference that asks for more friction than the controller's own cone
+    plan = type(plan)(**{**plan.__dict__, "contact_forces": greedy})
     controller = LocomotionController(robot)
     base = controller.wbc.p.friction
     controller.execute(Reference(plan, robot), 0.0)

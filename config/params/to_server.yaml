@@ -16,7 +16,7 @@
     max_iterations: 250              # in all, over every attempt and clearance round
     attempts: 3                      # sampled target configurations tried before giving up
     attempt_iterations: 60           # budget of each attempt but the last
-    friction_coefficient: 0.5        # mu
+    friction_coefficient: 0.4        # mu: the controller's cone (controller.yaml); at 0.5, 3 of 6 case1 plans slipped off a bar
     gravity_mps2: 9.81
     swing_apex_height_m: 0.08
     clearance_slots: 4

@@ -39,7 +39,7 @@ class TOParameters:
     max_iterations: int = 250  # in all, over every attempt and clearance round
     attempts: int = 3  # sampled target configurations tried before giving up
     attempt_iterations: int = 60  # iteration budget of each attempt but the last
-    friction_coefficient: float = 0.5  # mu; the pyramid is inscribed in the cone
+    friction_coefficient: float = 0.4  # mu; the pyramid is inscribed in the cone (the controller plans with 0.4)
     gravity_mps2: float = 9.81
     swing_apex_height_m: float = 0.08  # spline apex above the higher of lift-off and landing
     warm_start_cache: int = 256  # solutions kept (per solver) to warm-start the same edge again; 0: none
