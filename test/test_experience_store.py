@@ -190,11 +190,12 @@ def test_export_and_import_round_trip_without_duplicates(tmp_path, grid):
         with pytest.raises(ExperienceStoreError, match="malformed"):
             store.import_json({"format": exported["format"], "experiences": [{"robot": "go1"}]})
         broken = json.loads(text)
-        broken["experiences"][0]["plans"][0]["trajectory_npz_base64"] = "not base64!"
-        broken["experiences"][0]["plans"][0]["index"] = 7
+        scope = broken["experiences"][0]
+        scope["trials"].append({"run": "default", "index": 9, "record": {"index": 9}})  # new, read before the plans
+        scope["plans"][0].update(index=7, trajectory_npz_base64="not base64!")
         with pytest.raises(ExperienceStoreError, match="malformed"):
             store.import_json(broken)
-        assert len(store.trials(key, "default")) == 2  # the refused import wrote nothing
+        assert len(store.trials(key, "default")) == 2  # the refused import wrote nothing, not even trial 9
 
 
 WRITER = textwrap.dedent("""
