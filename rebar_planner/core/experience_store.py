@@ -212,6 +212,16 @@ class ExperienceStore:
              json.dumps(mode_to_dict(destination)), _cost_to_sql(cost), run, trial_index, time.time()))
         return int(cursor.lastrowid)
 
+    def _insert_plan(self, db: sqlite3.Connection, key: ExperienceKey, plan: StoredPlan, run: str, trial_index: int,
+                     or_ignore: bool = False) -> int:
+        """Insert ``plan`` as the plan of trial ``trial_index`` of ``run``; returns the rows written (0 or 1)."""
+        cursor = db.execute(
+            f"INSERT {'OR IGNORE ' if or_ignore else ''}INTO plans (robot, grid, query, run, trial_index, cost, "
+            "lead, trajectory, created_unix_s) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+            (key.robot, key.grid, plan.query, run, trial_index, float(plan.cost),
+             json.dumps(plan.lead, allow_nan=False), sqlite3.Binary(plan.trajectory), time.time()))
+        return cursor.rowcount
+
     def record_update(self, key: ExperienceKey, source: Mode, destination: Mode, cost: float) -> int:
         """Commit one attempt (its own transaction); returns its id once it is durable."""
         with self._transaction() as db:
@@ -233,10 +243,7 @@ class ExperienceStore:
                            "VALUES (?, ?, ?, ?, ?, ?)",
                            (key.robot, key.grid, run, index, json.dumps(record, allow_nan=False), time.time()))
                 if plan is not None:
-                    db.execute("INSERT INTO plans (robot, grid, query, run, trial_index, cost, lead, trajectory, "
-                               "created_unix_s) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                               (key.robot, key.grid, plan.query, run, index, float(plan.cost),
-                                json.dumps(plan.lead, allow_nan=False), sqlite3.Binary(plan.trajectory), time.time()))
+                    self._insert_plan(db, key, plan, run, index)
                 return [self._insert_update(db, key, s, d, c, run, index) for s, d, c in attempts]
         except sqlite3.IntegrityError as exc:
             if "UNIQUE" in str(exc):
@@ -365,14 +372,10 @@ class ExperienceStore:
                                             cost, u.get("run"), u.get("trial_index"), uid=str(u["uid"]))
                         added["updates"] += 1
                     for plan in scope.get("plans", []):  # exports of schema 1 have none
-                        cursor = db.execute(
-                            "INSERT OR IGNORE INTO plans (robot, grid, query, run, trial_index, cost, lead, "
-                            "trajectory, created_unix_s) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                            (key.robot, key.grid, str(plan["query"]), str(plan["run"]), int(plan["index"]),
-                             float(plan["cost"]), json.dumps(plan["lead"], allow_nan=False),
-                             sqlite3.Binary(base64.b64decode(plan["trajectory_npz_base64"], validate=True)),
-                             time.time()))
-                        added["plans"] += cursor.rowcount
+                        stored = StoredPlan(str(plan["query"]), float(plan["cost"]), plan["lead"],
+                                            base64.b64decode(plan["trajectory_npz_base64"], validate=True))
+                        added["plans"] += self._insert_plan(db, key, stored, str(plan["run"]), int(plan["index"]),
+                                                            or_ignore=True)
         except (KeyError, TypeError, ValueError, binascii.Error) as exc:
             raise ExperienceStoreError(f"malformed experience export: {type(exc).__name__}: {exc}") from None
         return added
