@@ -6,8 +6,11 @@ holds it there for a moment (or, optionally, resets it to the grid's start and s
 sends the planned WholeBodyTrajectory through the controller's ``execute_trajectory`` action,
 follows its feedback, stops the
 controller, and turns the measured ``/odom`` and ``/joint_states`` into the tracking numbers
-of core/tracking.py (base RMS, landing errors; paper Fig. 8c). The recorder node is started
-here too, so that one bag holds the whole run.
+of core/tracking.py (base RMS, landing errors; paper Fig. 8c). The outcome is typed (the action
+result's ``code``, core/control/outcome.py StopCode), and a fall is judged twice: by the controller
+on its estimate, and here on the measured ground truth with the controller's own limits
+(core/control/fall.py), so that a run that fell is never reported as tracked to its end. The
+recorder node is started here too, so that one bag holds the whole run.
 """
 
 from __future__ import annotations
@@ -21,10 +24,14 @@ from pathlib import Path
 
 import numpy as np
 
+from rebar_planner.core.control.controller import ControllerParameters
+from rebar_planner.core.control.fall import FallEvent, FallLimits, first_fall
+from rebar_planner.core.control.outcome import StopCode
 from rebar_planner.core.control.reference import held_end, held_start
 from rebar_planner.core.grid import RebarGrid
 from rebar_planner.core.modes import LEGS
 from rebar_planner.core.robot import RobotModel
+from rebar_planner.core.sim.parameters import dataclass_from_ros_yaml
 from rebar_planner.core.tracking import TrackingReport, tracking_report
 from rebar_planner.core.trajectory import WholeBodyTrajectory
 from rebar_planner.harness import Harness, HarnessError, NodeProcess, find_executable, parameter_argument
@@ -83,9 +90,14 @@ class MeasuredRun:
 class ExecutionResult:
     """What the controller said and what was measured."""
 
-    success: bool
+    success: bool  # tracked to its end (code SUCCEEDED) and the measured base did not fall
     message: str
     base_position_rms_m: float | None = None  # the controller's own figure (action result)
+    # How the run ended: the action result's code, TIMEOUT or REJECTED from this side, FELL where the controller
+    # reported success but the measured base fell.
+    code: StopCode = StopCode.UNKNOWN
+    fell: bool = False  # the controller detected a fall, or the measured base fell (measured_fall)
+    measured_fall: FallEvent | None = None  # the first measured sample beyond the fall limits, on the reference clock
     feedback: list[tuple[float, float]] = field(default_factory=list)  # (time_from_start s, base error m)
     start_foot_offset_m: float | None = None  # largest distance of a foot from the plan's first knot at its start
     start_base_offset_m: float | None = None  # distance of the base from the plan's first knot when it starts
@@ -97,6 +109,8 @@ class ExecutionResult:
     def to_dict(self) -> dict:
         return {
             "success": self.success, "message": self.message, "base_position_rms_m": self.base_position_rms_m,
+            "code": int(self.code), "code_name": self.code.name, "fell": self.fell,
+            "measured_fall": self.measured_fall.describe() if self.measured_fall is not None else None,
             "start_foot_offset_m": self.start_foot_offset_m, "start_base_offset_m": self.start_base_offset_m,
             "wall_time_s": self.wall_time_s,
             "trajectory_duration_s": self.trajectory_duration_s, "feedback_messages": len(self.feedback),
@@ -115,10 +129,11 @@ def package_source_root() -> Path:
 
 def start_node(harness: Harness, executable: str, parameters: dict | None = None, params_file: Path | None = None,
                ready_service: str | None = None, ready_topic: str | None = None,
-               timeout_s: float = 60.0) -> NodeProcess:
-    """Start a node executable as ``ros2 run`` would, with its ``config/params`` file unless ``params_file`` is
-    given; the source module (``python -m``) until setup.sh installs it."""
-    params_file = params_file if params_file is not None else node_params_file(executable)
+               timeout_s: float = 60.0, params_dir: Path | None = None) -> NodeProcess:
+    """Start a node executable as ``ros2 run`` would, with its parameter file unless ``params_file`` is given
+    (``params_dir/<executable>.yaml`` if there is one, else ``config/params``); the source module
+    (``python -m``) until setup.sh installs it."""
+    params_file = params_file if params_file is not None else node_params_file(executable, params_dir)
     try:
         find_executable(executable)
     except HarnessError:
@@ -133,10 +148,11 @@ def start_node(harness: Harness, executable: str, parameters: dict | None = None
                          ready_topic=ready_topic, timeout_s=timeout_s)
 
 
-def start_recorder(harness: Harness, bag_dir: Path, timeout_s: float = 60.0) -> NodeProcess:
-    """The recorder node writing every project topic (config/params/recorder.yaml) into the new rosbag2 ``bag_dir``."""
+def start_recorder(harness: Harness, bag_dir: Path, timeout_s: float = 60.0,
+                   params_dir: Path | None = None) -> NodeProcess:
+    """The recorder node writing every project topic (its recorder.yaml) into the new rosbag2 ``bag_dir``."""
     return start_node(harness, "recorder", {"bag_path": str(bag_dir), "flush_period_s": 0.5},
-                      ready_service="/recorder/get_parameters", timeout_s=timeout_s)
+                      ready_service="/recorder/get_parameters", timeout_s=timeout_s, params_dir=params_dir)
 
 
 def stop_node(harness: Harness, node: NodeProcess) -> int:
@@ -145,19 +161,20 @@ def stop_node(harness: Harness, node: NodeProcess) -> int:
 
 
 def start_execution_nodes(harness: Harness, grid_file: Path | None = None,
-                          params: ExecutionParameters | None = None) -> None:
-    """grid_map (when ``grid_file`` is given), sim in lockstep and controller on sim time; raise naming the one
-    that did not come up."""
+                          params: ExecutionParameters | None = None, params_dir: Path | None = None) -> None:
+    """grid_map (when ``grid_file`` is given), sim in lockstep and controller on sim time, each with its file of
+    ``params_dir`` where there is one; raise naming the one that did not come up."""
     p = params or ExecutionParameters()
     steps: list[tuple[str, Callable[[], object]]] = []
     if grid_file is not None:
         steps.append(("grid_map", lambda: start_node(harness, "grid_map", {"grid_file": str(grid_file)},
                                                      ready_service="/grid_map/load_grid",
-                                                     timeout_s=p.start_timeout_wall_s)))
+                                                     timeout_s=p.start_timeout_wall_s, params_dir=params_dir)))
     steps.append(("sim", lambda: start_node(harness, "sim", {"lockstep": True}, ready_service=SIM_RESET_SERVICE,
-                                            timeout_s=p.start_timeout_wall_s)))
+                                            timeout_s=p.start_timeout_wall_s, params_dir=params_dir)))
     steps.append(("controller", lambda: start_node(harness, "controller", {"use_sim_time": True},
-                                                   ready_service=STAND_SERVICE, timeout_s=p.start_timeout_wall_s)))
+                                                   ready_service=STAND_SERVICE, timeout_s=p.start_timeout_wall_s,
+                                                   params_dir=params_dir)))
     for name, start in steps:
         try:
             start()
@@ -291,6 +308,26 @@ def report_of(run: MeasuredRun, grid: RebarGrid, foot_radius_m: float) -> Tracki
     return replace(report, landings=tuple(landings))
 
 
+def controller_fall_limits(params_dir: Path | None = None) -> FallLimits:
+    """The controller's fall limits from the parameter file it is started with (start_node's choice for
+    ``params_dir``), else the core defaults: the measured base is judged by the controller's own limits."""
+    path = node_params_file("controller", params_dir)
+    params = dataclass_from_ros_yaml(ControllerParameters, path) if path is not None else ControllerParameters()
+    return params.fall_limits
+
+
+def judge_measured_fall(result: ExecutionResult, run: MeasuredRun, limits: FallLimits) -> None:
+    """Mark ``result`` fallen when the measured base broke a fall limit; a reported success becomes FELL."""
+    fall = first_fall(run.time_s, run.base_position, run.base_quat, run.reference_base_position,
+                      run.reference_base_quat, limits)
+    if fall is None:
+        return
+    result.measured_fall, result.fell = fall, True
+    if result.code == StopCode.SUCCEEDED:
+        result.code, result.success = StopCode.FELL, False
+        result.message += f"; but the measured base fell {fall.describe()}"
+
+
 # ----------------------------------------------------------------------------- the run
 
 def _trigger(harness: Harness, service: str, timeout_s: float) -> str:
@@ -372,11 +409,13 @@ def _wait_sim_time(harness: Harness, log: _StateLog, time_s: float, timeout_s: f
 
 def execute_trajectory(harness: Harness, trajectory: WholeBodyTrajectory, grid: RebarGrid, robot: RobotModel,
                        params: ExecutionParameters | None = None,
-                       on_feedback: Callable[[float, float], None] | None = None) -> ExecutionResult:
+                       on_feedback: Callable[[float, float], None] | None = None,
+                       fall_limits: FallLimits | None = None) -> ExecutionResult:
     """Reset, hold the first knot (or stand), track ``trajectory`` to its end, stop; the nodes must be up.
 
-    Failures of the controller (rejected goal, safe stop, timeout) come back as an unsuccessful result with
-    the reason and whatever was measured; a node that does not answer at all raises ExecutionError.
+    Failures of the controller (rejected goal, safe stop, fall, timeout) come back as an unsuccessful result
+    with a code, the reason and whatever was measured; a node that does not answer at all raises
+    ExecutionError. ``fall_limits`` judge the measured base (None: the controller's, controller_fall_limits()).
     """
     from rclpy.action import ActionClient
     from rebar_msgs_py.action import ExecuteTrajectory
@@ -384,6 +423,7 @@ def execute_trajectory(harness: Harness, trajectory: WholeBodyTrajectory, grid: 
     from rebar_planner.nodes.conversions import trajectory_to_msg
 
     p = params or ExecutionParameters()
+    limits = fall_limits if fall_limits is not None else controller_fall_limits()
     wall_start = time.monotonic()
     duration = trajectory.duration_s
     result = ExecutionResult(False, "not started", trajectory_duration_s=duration)
@@ -424,7 +464,7 @@ def execute_trajectory(harness: Harness, trajectory: WholeBodyTrajectory, grid: 
         harness.spin_until(sent.done, p.service_timeout_wall_s, "the controller to answer the trajectory goal")
         handle = sent.result()
         if not handle.accepted:
-            result.message = "the controller rejected the trajectory (see its log)"
+            result.message, result.code = "the controller rejected the trajectory (see its log)", StopCode.REJECTED
             return result
         done = handle.get_result_async()
         run_timeout = p.wall_timeout_s(goal_trajectory.duration_s)
@@ -434,10 +474,12 @@ def execute_trajectory(harness: Harness, trajectory: WholeBodyTrajectory, grid: 
             cancel = handle.cancel_goal_async()
             harness.spin_until(cancel.done, p.service_timeout_wall_s, "the cancel to be answered")
             result.message = f"gave up after {run_timeout:.0f} s wall at sim time {log.latest_s:.2f} s"
+            result.code = StopCode.TIMEOUT
         else:
             r = done.result().result
-            result.success, result.message, result.base_position_rms_m = bool(r.success), r.message, \
+            result.code, result.message, result.base_position_rms_m = StopCode.of(r.code), r.message, \
                 float(r.base_position_rms)
+            result.success, result.fell = result.code == StopCode.SUCCEEDED, result.code == StopCode.FELL
         _trigger(harness, STOP_SERVICE, p.service_timeout_wall_s)
         # The controller starts the reference at the last state it had: the newest stamp when a feedback
         # arrived, less its time_from_start, bounds that instant from above by at most a control period or two.
@@ -451,6 +493,7 @@ def execute_trajectory(harness: Harness, trajectory: WholeBodyTrajectory, grid: 
         try:
             result.measured = measured_run(measured_trajectory, robot, grid, times, qs, start_s,
                                            p.contact_tolerance_m)
+            judge_measured_fall(result, result.measured, limits)
             result.tracking = report_of(result.measured, grid, robot.config.foot_radius_m)
         except (ExecutionError, ValueError) as exc:
             result.message += f"; no tracking numbers: {exc}"

@@ -7,6 +7,8 @@ import sys
 from functools import cache
 from pathlib import Path
 
+import yaml
+
 PACKAGE = "rebar_planner"
 
 
@@ -32,10 +34,72 @@ def config_path(*parts: str) -> Path:
     return share_dir().joinpath("config", *parts)
 
 
-def node_params_file(executable: str) -> Path | None:
-    """``config/params/<executable>.yaml``, as a launch file would pass it; None when the node has none."""
+class ParamsFileError(ValueError):
+    """A parameters directory that does not exist, or a file in it that is not a ``ros__parameters`` YAML file."""
+
+
+def node_params_file(executable: str, params_dir: Path | None = None) -> Path | None:
+    """The parameter file a node is started with: ``params_dir/<executable>.yaml`` when that directory holds one
+    (checked, so that a broken override fails before anything starts), else the installed
+    ``config/params/<executable>.yaml``, as a launch file would pass it; None when there is neither."""
+    if params_dir is not None:
+        _check_is_dir(params_dir)
+        override = Path(params_dir) / f"{executable}.yaml"
+        if override.is_file():
+            check_ros_parameters_file(override)
+            return override
     path = config_path("params", f"{executable}.yaml")
     return path if path.is_file() else None
+
+
+def check_params_dir(params_dir: Path) -> list[Path]:
+    """Every ``*.yaml`` file of a parameters directory, each checked as a ``ros__parameters`` file."""
+    _check_is_dir(params_dir)
+    files = sorted(Path(params_dir).glob("*.yaml"))
+    for path in files:
+        check_ros_parameters_file(path)
+    return files
+
+
+def _check_is_dir(params_dir: Path) -> None:
+    """Refuse a parameters directory that is missing or a file: a typo must not silently mean "the defaults"."""
+    if not Path(params_dir).exists():
+        raise ParamsFileError(f"parameters directory {params_dir} does not exist")
+    if not Path(params_dir).is_dir():
+        raise ParamsFileError(f"parameters directory {params_dir} is not a directory")
+
+
+def check_ros_parameters_file(path: Path) -> None:
+    """Raise ParamsFileError unless ``path`` is YAML of ``<node>: ros__parameters: {name: value}`` sections, the
+    form ``--params-file`` takes (node names may nest, as in ``/ns: node: ros__parameters:``)."""
+    try:
+        data = yaml.safe_load(Path(path).read_text())
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ParamsFileError(f"{path}: cannot read it ({exc})") from None
+    except yaml.YAMLError as exc:
+        where = getattr(exc, "problem_mark", None)
+        line = f" at line {where.line + 1}" if where is not None else ""
+        raise ParamsFileError(f"{path}: not valid YAML{line} ({getattr(exc, 'problem', None) or exc})") from None
+    if data is None:
+        raise ParamsFileError(f"{path}: the file is empty; expected '<node>: ros__parameters: ...' (e.g. '/**:')")
+    if not isinstance(data, dict):
+        raise ParamsFileError(f"{path}: expected '<node>: ros__parameters: ...' sections (e.g. '/**:'), got "
+                              f"{data!r}")
+    for node, section in data.items():
+        _check_node_section(path, str(node), section)
+
+
+def _check_node_section(path: Path, node: str, section: object) -> None:
+    """One ``<node>:`` entry: a ``ros__parameters`` mapping, or namespace levels that lead to one."""
+    if not isinstance(section, dict) or not section:
+        raise ParamsFileError(f"{path}: {node}: expected a mapping with 'ros__parameters', got {section!r}")
+    if "ros__parameters" not in section:
+        for child, value in section.items():  # a namespace level above the node's name
+            _check_node_section(path, f"{node}/{child}", value)
+        return
+    if not isinstance(section["ros__parameters"], dict):
+        raise ParamsFileError(f"{path}: {node}: ros__parameters must be a mapping of parameter names to values, "
+                              f"got {section['ros__parameters']!r}")
 
 
 def grid_path(name_or_path: str) -> Path:

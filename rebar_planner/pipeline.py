@@ -33,6 +33,7 @@ class StackOptions:
     solver: str = ""
     to_server_parameters: dict[str, Any] = field(default_factory=dict)  # ROS parameters of every to_server
     contact_planner_parameters: dict[str, Any] = field(default_factory=dict)  # of the contact_planner
+    params_dir: Path | None = None  # <executable>.yaml files used in place of the installed config/params ones
 
 
 def to_server_service(index: int) -> str:
@@ -42,23 +43,27 @@ def to_server_service(index: int) -> str:
 def start_planning_stack(harness: Harness, options: StackOptions) -> None:
     """Start every planning node and wait until each serves; raise PipelineError naming the one that did not."""
     grid = str(options.grid_file)
+
+    def params_file(executable: str) -> Path | None:
+        return node_params_file(executable, options.params_dir)
+
     steps: list[tuple[str, Callable[[], object]]] = [
         ("grid_map", lambda: harness.start("grid_map", parameters={"grid_file": grid},
-                                           params_file=node_params_file("grid_map"),
+                                           params_file=params_file("grid_map"),
                                            ready_service="/grid_map/load_grid", timeout_s=options.start_timeout_s)),
-        ("torso_planner", lambda: harness.start("torso_planner", params_file=node_params_file("torso_planner"),
+        ("torso_planner", lambda: harness.start("torso_planner", params_file=params_file("torso_planner"),
                                                 ready_topic="/torso_path", timeout_s=options.start_timeout_s)),
     ]
     for i in range(options.servers):
         params = {**options.to_server_parameters, "service_name": to_server_service(i),
                   **({"solver": options.solver} if options.solver else {})}
         steps.append((f"to_server_{i}", lambda i=i, params=params: harness.start(
-            "to_server", name=f"to_server_{i}", parameters=params, params_file=node_params_file("to_server"),
+            "to_server", name=f"to_server_{i}", parameters=params, params_file=params_file("to_server"),
             ready_service=to_server_service(i), timeout_s=options.start_timeout_s)))
     steps.append(("contact_planner", lambda: harness.start(
         "contact_planner", parameters={**options.contact_planner_parameters,
                                        "experience_db": str(options.experience_db)},
-        params_file=node_params_file("contact_planner"),
+        params_file=params_file("contact_planner"),
         ready_service=PLAN_SERVICE, timeout_s=options.start_timeout_s)))
     for name, start in steps:
         try:
@@ -146,8 +151,9 @@ def plan(harness: Harness, use_torso_path: bool, timeout_s: float = 600.0):
 
 
 def restart_contact_planner(harness: Harness, experience_db: Path, timeout_s: float = 120.0,
-                            parameters: dict[str, Any] | None = None) -> None:
-    """Replace the running (or crashed) contact_planner by one on ``experience_db``, with ``parameters``."""
+                            parameters: dict[str, Any] | None = None, params_dir: Path | None = None) -> None:
+    """Replace the running (or crashed) contact_planner by one on ``experience_db``, with ``parameters`` over its
+    parameter file (``params_dir``'s contact_planner.yaml if there is one, else config/params)."""
     for process in list(harness.processes):
         if process.name == "contact_planner":
             harness.stop(process)
@@ -156,7 +162,8 @@ def restart_contact_planner(harness: Harness, experience_db: Path, timeout_s: fl
     harness.spin_until(lambda: harness.node.count_services(PLAN_SERVICE) == 0, timeout_s,
                        f"the old contact_planner's {PLAN_SERVICE} to leave the graph")
     harness.start("contact_planner", parameters={**(parameters or {}), "experience_db": str(experience_db)},
-                  ready_service=PLAN_SERVICE, timeout_s=timeout_s)
+                  params_file=node_params_file("contact_planner", params_dir), ready_service=PLAN_SERVICE,
+                  timeout_s=timeout_s)
 
 
 def trials_until(records: list[dict], consecutive: int) -> int | None:

@@ -123,7 +123,11 @@ def _key_numbers(summary: dict) -> list[tuple[str, str]]:
                                                                    ("succeeded", "failed", "not_attempted"))),
         ("Plan", f"{plan.get('transitions')} transitions, {_fmt(plan.get('duration_s'), 's')}, cost "
                  f"{_fmt(plan.get('cost'))}" if plan.get("success") else "n/a (no plan)"),
-        ("Tracked to the end", _fmt(execution.get("success")) if execution else "n/a (not executed)"),
+        ("Tracked to the end", f"{_fmt(execution.get('success'))} (code {execution.get('code_name', 'n/a')})"
+         if execution else "n/a (not executed)"),
+        ("Fell", (_fmt(execution.get("fell")) + (f" (measured base {execution['measured_fall']})"
+                                                 if execution.get("measured_fall") else ""))
+         if execution else "n/a (not executed)"),
         ("Base position RMS (measured / controller)", f"{_fmt(tracking.get('base_position_rms_m'), 'mm', 1e3)} / "
                                                       f"{_fmt(execution.get('base_position_rms_m'), 'mm', 1e3)}"),
         ("Base position max error", _fmt(tracking.get("base_position_max_m"), "mm", 1e3)),
@@ -133,8 +137,20 @@ def _key_numbers(summary: dict) -> list[tuple[str, str]]:
         ("Start: stand-up feet vs. the plan's first knot", _fmt(execution.get("start_foot_offset_m"), "mm", 1e3)),
         ("Bag", f"{bag.get('path')} ({bag.get('message_count')} messages, {len(bag.get('topics', {}))} topics)"
          if bag.get("path") else "n/a (not recorded)"),
+        ("Node parameters", _params_line(summary)),
     ]
     return rows
+
+
+def _params_line(summary: dict) -> str:
+    """Where the nodes' parameter files came from: ``--params DIR`` (and which files it overrode) or installed."""
+    if "params_dir" not in summary:
+        return "n/a (not recorded)"
+    installed = summary.get("installed_params_dir") or "config/params"
+    if summary["params_dir"] is None:
+        return f"installed ({installed})"
+    overrides = ", ".join(summary.get("params_overrides") or []) or "no .yaml file"
+    return f"--params {summary['params_dir']} ({overrides}); the other nodes: installed ({installed})"
 
 
 def render_report(summary: dict, figures: dict[str, str | Path], out_dir: str | Path) -> str:

@@ -74,6 +74,7 @@ def summary_with_execution() -> dict:
         "accumulation": accumulation_numbers(RECORDS),
         "plan": {"success": True, "transitions": 12, "duration_s": 6.0, "cost": 4.0},
         "execution": {"success": True, "message": "trajectory tracked to its end", "base_position_rms_m": 0.0036,
+                      "code": 1, "code_name": "SUCCEEDED", "fell": False, "measured_fall": None,
                       "start_foot_offset_m": 0.021,
                       "tracking": {"base_position_rms_m": 0.0035, "base_position_max_m": 0.0133,
                                    "max_landing_lateral_error_m": 0.0012, "landings": [landing]}},
@@ -91,10 +92,22 @@ def test_report_of_a_successful_run_shows_the_key_numbers_and_relative_figures(t
     assert "| Trials to first success | 3 |" in text
     assert "| Success rate | 50 % (2 of 4) |" in text
     assert "3.5 mm / 3.6 mm" in text  # base RMS measured / controller
+    assert "| Tracked to the end | yes (code SUCCEEDED) |" in text and "| Fell | no |" in text
     assert "1 landings, 1.2 mm" in text
     assert "| RL | 1.800 | 1.810 | 6 | 1.2 mm | 4 mm |" in text
     assert "![tracking](tracking.png)" in text
     assert "What failed" not in text
+    assert "| Node parameters | n/a (not recorded) |" in text
+
+
+def test_report_says_which_parameter_files_the_nodes_read(tmp_path):
+    summary = {**summary_with_execution(), "params_dir": None, "params_overrides": [],
+               "installed_params_dir": "/opt/share/rebar_planner/config/params"}
+    assert "| Node parameters | installed (/opt/share/rebar_planner/config/params) |" in render_report(
+        summary, {}, tmp_path)
+    summary.update(params_dir="/home/me/mismatch", params_overrides=["sim.yaml"])
+    assert ("| Node parameters | --params /home/me/mismatch (sim.yaml); the other nodes: installed "
+            "(/opt/share/rebar_planner/config/params) |") in render_report(summary, {}, tmp_path)
 
 
 def test_report_of_a_failed_run_says_which_part_failed_and_has_no_made_up_numbers(tmp_path):
@@ -113,6 +126,7 @@ def test_report_of_a_failed_run_says_which_part_failed_and_has_no_made_up_number
     assert "| Trials to first success | n/a |" in text
     assert "| Plan | n/a (no plan) |" in text
     assert "| Tracked to the end | n/a (not executed) |" in text
+    assert "| Fell | n/a (not executed) |" in text
     assert "No figure" in text
 
 
@@ -170,6 +184,47 @@ def test_measured_run_puts_the_samples_on_the_reference_time_axis(robot, grid):
     assert tracking.base_position_rms_m < 1e-9
     assert [landing.leg for landing in tracking.landings] == ["RL"]
     assert tracking.landings[0].position_error_m < 1e-3
+
+
+def test_a_run_the_controller_called_tracked_but_whose_measured_base_fell_is_a_fall(robot, grid, tmp_path):
+    from rebar_planner.core.control.outcome import StopCode
+    from rebar_planner.core.control.reference import crawl_reference, two_bar_crawl_footholds
+    from rebar_planner.execution import ExecutionResult, controller_fall_limits, judge_measured_fall, measured_run
+
+    start, landings = two_bar_crawl_footholds(6, 4, 0.08, 0.27, 0.02)
+    trajectory = crawl_reference(robot, grid, start, landings[:1], stand_up=False)
+    qs = np.hstack([trajectory.base_pose, trajectory.joint_positions])
+    limits = controller_fall_limits()
+    healthy = measured_run(trajectory, robot, grid, trajectory.time_s, qs, 0.0, tolerance_m=0.005)
+    result = ExecutionResult(True, "trajectory tracked to its end", code=StopCode.SUCCEEDED)
+    judge_measured_fall(result, healthy, limits)
+    assert result.success and not result.fell and result.code == StopCode.SUCCEEDED
+    k = len(qs) // 2
+    qs[k:, 2] -= 2.0 * limits.height_drop_m  # it dropped to the mat halfway
+    fallen = measured_run(trajectory, robot, grid, trajectory.time_s, qs, 0.0, tolerance_m=0.005)
+    judge_measured_fall(result, fallen, limits)
+    assert not result.success and result.fell and result.code == StopCode.FELL
+    assert result.measured_fall.time_s == pytest.approx(trajectory.time_s[k] - trajectory.time_s[0])
+    assert "the measured base fell at" in result.message
+    out = result.to_dict()
+    assert (out["success"], out["code"], out["code_name"], out["fell"]) == (False, 2, "FELL", True)
+    summary = {**summary_with_execution(), "execution": {**summary_with_execution()["execution"], **out}}
+    text = render_report(summary, {}, tmp_path)
+    assert "| Tracked to the end | no (code FELL) |" in text
+    assert "| Fell | yes (measured base at " in text and "below the reference" in text
+    stopped = ExecutionResult(False, "stopped", code=StopCode.STOP_REQUESTED)
+    judge_measured_fall(stopped, fallen, limits)  # a run that ended otherwise keeps its code, and fell
+    assert stopped.code == StopCode.STOP_REQUESTED and stopped.fell
+
+
+def test_the_measured_base_is_judged_by_the_controllers_own_fall_limits(tmp_path):
+    from rebar_planner.core.control.controller import ControllerParameters
+    from rebar_planner.execution import controller_fall_limits
+
+    assert controller_fall_limits() == ControllerParameters().fall_limits  # config/params/controller.yaml
+    (tmp_path / "controller.yaml").write_text("/**:\n  ros__parameters:\n    fall_height_drop_m: 0.05\n")
+    limits = controller_fall_limits(tmp_path)  # the file the controller is started with from that folder
+    assert limits.height_drop_m == 0.05 and limits.tilt_rad == ControllerParameters().fall_tilt_rad
 
 
 # ----------------------------------------------------------------------------- the command

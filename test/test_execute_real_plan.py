@@ -56,6 +56,7 @@ def test_plan_walks_to_its_end_with_every_landing_on_its_bar(robot, case1_grid, 
     plan = written_plan.trajectory
     record, _, report = run_plan_in_process(robot, case1_grid, plan, HOLD_S, settle_s=0.3)
     _no_fall(record, plan)
+    assert set(record["mode"]) == {"tracking"}  # the fall detector never fired on a healthy run
     assert len(report.landings) == 20
     for landing in report.landings:
         assert landing.lateral_error_m < MAX_LANDING_LATERAL_M, landing

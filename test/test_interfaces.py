@@ -81,3 +81,14 @@ def test_every_action_type_gives_feedback_and_result(echo):
         assert differences(fill(cls.Feedback(), random.Random(seed)), feedback[0]) == []
         assert differences(fill(cls.Result(), random.Random(seed + 1)), result.result().result) == []
         client.destroy()
+
+
+def test_stop_codes_equal_the_execute_trajectory_result_constants():
+    from rebar_msgs_py.action import ExecuteTrajectory
+
+    from rebar_planner.core.control.outcome import StopCode
+
+    constants = {name: value for name, value in inspect.getmembers(ExecuteTrajectory.Result)
+                 if name.isupper() and isinstance(value, int)}
+    assert constants == {code.name: code.value for code in StopCode}
+    assert ExecuteTrajectory.Result().code == StopCode.UNKNOWN  # an unfilled result claims nothing

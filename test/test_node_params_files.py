@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
+import pytest
+import yaml
+
 from rebar_planner import execution, pipeline
-from rebar_planner.paths import config_path, node_params_file
+from rebar_planner.paths import ParamsFileError, check_params_dir, config_path, node_params_file
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -49,3 +53,126 @@ def test_execution_nodes_get_their_params_files(monkeypatch):
     for name in ("sim", "controller"):
         assert harness.started[name]["params_file"] == config_path("params", f"{name}.yaml"), name
     assert harness.started["sim"]["parameters"] == {"lockstep": True}
+
+
+def _ros_yaml(path: Path, parameters: dict) -> Path:
+    path.write_text(yaml.safe_dump({"/**": {"ros__parameters": parameters}}))
+    return path
+
+
+def test_a_params_dir_file_replaces_the_installed_one_and_only_that_one(tmp_path):
+    override = _ros_yaml(tmp_path / "sim.yaml", {"latency_s": 0.002})
+    assert node_params_file("sim", tmp_path) == override
+    assert node_params_file("controller", tmp_path) == config_path("params", "controller.yaml")  # absent: installed
+    assert node_params_file("no_such_node", tmp_path) is None
+    assert node_params_file("sim", None) == config_path("params", "sim.yaml")
+    assert check_params_dir(tmp_path) == [override]
+
+
+def test_a_missing_params_dir_or_a_broken_file_in_it_is_a_one_line_error(tmp_path):
+    for bad in (tmp_path / "nope", _ros_yaml(tmp_path / "file.yaml", {})):
+        with pytest.raises(ParamsFileError, match=r"parameters directory .* (does not exist|is not a directory)"):
+            node_params_file("sim", bad)
+    broken = tmp_path / "dir"
+    broken.mkdir()
+    cases = {"sim.yaml": "/**:\n  ros__parameters:\n    latency_s: [0.1\n",  # not YAML
+             "controller.yaml": "latency_s: 0.1\n",  # no ros__parameters section
+             "recorder.yaml": "/**:\n  ros__parameters: 3\n",
+             "grid_map.yaml": ""}
+    for name, text in cases.items():
+        (broken / name).write_text(text)
+        with pytest.raises(ParamsFileError) as error:
+            node_params_file(name.removesuffix(".yaml"), broken)
+        message = str(error.value)
+        assert message.startswith(str(broken / name)) and "\n" not in message, message
+        with pytest.raises(ParamsFileError, match=re.escape(str(broken))):
+            check_params_dir(broken)
+        (broken / name).unlink()
+    nested = _ros_yaml(broken / "to_server.yaml", {"solver": "ipopt"})
+    nested.write_text(yaml.safe_dump({"/robotA": {"to_server": {"ros__parameters": {"solver": "ipopt"}}}}))
+    assert node_params_file("to_server", broken) == nested  # a namespaced node section is a parameter file too
+
+
+def test_commands_thread_the_params_dir_to_every_node_they_start(tmp_path, monkeypatch):
+    _ros_yaml(tmp_path / "sim.yaml", {"latency_s": 0.002})
+    _ros_yaml(tmp_path / "to_server.yaml", {"solver": "ipopt"})
+    harness = _RecordingHarness()
+    options = pipeline.StackOptions(grid_file=REPO / "config" / "grids" / "case1.yaml",
+                                    experience_db=tmp_path / "experience.sqlite", params_dir=tmp_path)
+    pipeline.start_planning_stack(harness, options)
+    assert harness.started["to_server_0"]["params_file"] == tmp_path / "to_server.yaml"
+    assert harness.started["torso_planner"]["params_file"] == config_path("params", "torso_planner.yaml")
+    monkeypatch.setattr(execution, "find_executable", lambda name: Path("/installed") / name)
+    execution.start_execution_nodes(harness, REPO / "config" / "grids" / "case1.yaml", params_dir=tmp_path)
+    execution.start_recorder(harness, tmp_path / "bag", params_dir=tmp_path)
+    assert harness.started["sim"]["params_file"] == tmp_path / "sim.yaml"
+    assert harness.started["controller"]["params_file"] == config_path("params", "controller.yaml")
+    assert harness.started["recorder"]["params_file"] == config_path("params", "recorder.yaml")
+
+
+def test_restarted_contact_planner_keeps_its_params_file(tmp_path):
+    class Restarting(_RecordingHarness):
+        """No contact_planner running yet, none left in the graph."""
+
+        processes: tuple = ()
+        node = type("Graph", (), {"count_services": staticmethod(lambda name: 0)})()
+
+        def spin_until(self, condition, timeout_s: float, what: str) -> None:
+            assert condition(), what
+
+    harness = Restarting()
+    pipeline.restart_contact_planner(harness, tmp_path / "experience.sqlite")
+    assert harness.started["contact_planner"]["params_file"] == config_path("params", "contact_planner.yaml")
+    _ros_yaml(tmp_path / "contact_planner.yaml", {"plan_timeout": 5.0})
+    pipeline.restart_contact_planner(harness, tmp_path / "experience.sqlite", params_dir=tmp_path)
+    assert harness.started["contact_planner"]["params_file"] == tmp_path / "contact_planner.yaml"
+
+
+@pytest.mark.parametrize("command", [["demo"], ["accumulate", "--grid", "case1", "--trials", "1"],
+                                     ["plan", "--grid", "case1"], ["study"], ["ablation"]])
+def test_rebar_commands_refuse_a_missing_params_dir_before_starting_anything(command, tmp_path, capsys):
+    from rebar_planner.cli import main
+
+    out = tmp_path / "out"
+    missing = tmp_path / "no_such_params"
+    assert main([*command, "--out", str(out), "--params", str(missing)]) == 1
+    err = capsys.readouterr().err.strip()
+    assert err == f"rebar {command[0]}: --params: parameters directory {missing} does not exist"
+    assert not out.exists()
+
+
+def test_rebar_demo_refuses_a_params_dir_with_a_broken_file(tmp_path, capsys):
+    from rebar_planner.cli import main
+
+    (tmp_path / "sim.yaml").write_text("latency_s: 0.002\n")
+    assert main(["demo", "--out", str(tmp_path / "out"), "--params", str(tmp_path)]) == 1
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"rebar demo: --params: {tmp_path / 'sim.yaml'}: ") and "ros__parameters" in err
+    assert "\n" not in err and not (tmp_path / "out").exists()
+
+
+def test_sim_node_declares_every_sim_yaml_entry_with_its_value(ros_domain):
+    """sim.yaml = the declared parameters = SimParameters' defaults, the payload position as a double array."""
+    import rclpy
+
+    from rebar_planner.core.sim import SimParameters
+    from rebar_planner.nodes.sim import SimNode
+
+    in_file = yaml.safe_load(config_path("params", "sim.yaml").read_text())["/**"]["ros__parameters"]
+    rclpy.init(args=["--ros-args", "-p", "payload_position_m:=[0.1, 0.0, -0.02]", "-p", "latency_s:=0.004"],
+               domain_id=ros_domain)
+    try:
+        node = SimNode()
+        try:
+            declared = {name: p.value for name, p in node.get_parameters_by_prefix("").items()
+                        if name not in ("use_sim_time", "start_type_description_service", "reset_configuration")}
+            params = node.params
+        finally:
+            node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+    assert set(declared) == set(in_file)
+    overridden = {"payload_position_m", "latency_s"}
+    assert {k: v for k, v in declared.items() if k not in overridden} == {
+        k: v for k, v in in_file.items() if k not in overridden}
+    assert params == SimParameters(payload_position_m=(0.1, 0.0, -0.02), latency_s=0.004)

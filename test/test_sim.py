@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -10,7 +11,7 @@ import numpy as np
 import pytest
 
 from rebar_planner.core.robot import RobotModel
-from rebar_planner.core.sim import JointCommand, RebarSim, SimParameters
+from rebar_planner.core.sim import JointCommand, RebarSim, SimParameters, world
 from rebar_planner.core.sim.world import floor_height, sanitised_urdf
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -150,3 +151,130 @@ def test_noise_is_seeded(robot, grid):
 
 def test_parameter_file_repeats_the_defaults():
     assert SimParameters.from_yaml(ROOT / "config" / "params" / "sim.yaml") == SimParameters()
+
+
+def _effort(robot: RobotModel, effort_n_m: float) -> JointCommand:
+    """A pure feed-forward torque command: no PD, the same effort on every joint."""
+    nj = robot.nj
+    return JointCommand(np.zeros(nj), np.zeros(nj), np.full(nj, effort_n_m), np.zeros(nj), np.zeros(nj))
+
+
+def _joint_accelerations(sim: RebarSim, steps: int, command_at: dict[int, JointCommand]) -> np.ndarray:
+    """(steps, nj) joint accelerations of each physics step, ``command_at[k]`` set before step k."""
+    out = []
+    for k in range(steps):
+        if k in command_at:
+            sim.set_command(command_at[k])
+        sim.step()
+        out.append(sim.data.qacc[sim.index.dof_of_joint].copy())
+    return np.array(out)
+
+
+def test_latency_delays_a_torque_step_by_its_physics_steps(robot, grid):
+    """With 3 ms latency a torque step set at t = 0 acts from the fourth 1 ms step on, exactly as the same
+    command set at t = 3 ms without latency; until then the held (zero) command stays."""
+    in_air = robot.nominal_configuration(0.4, 0.75, 0.0, 0.5)
+    step_torque = _effort(robot, 1.0)
+    sims = {}
+    for name, latency_s in (("late", 0.003), ("none", 0.0), ("uncommanded", 0.0)):
+        sims[name] = RebarSim(robot, grid, SimParameters(latency_s=latency_s))
+        sims[name].reset(in_air)
+    assert sims["late"].params.latency_steps == 3
+    late = _joint_accelerations(sims["late"], 6, {0: step_torque})
+    delivered_late = _joint_accelerations(sims["none"], 6, {3: step_torque})
+    uncommanded = _joint_accelerations(sims["uncommanded"], 6, {})
+    np.testing.assert_array_equal(late[:3], uncommanded[:3])
+    assert np.all(np.abs(late[3] - uncommanded[3]) > 1e-3)
+    np.testing.assert_array_equal(late, delivered_late)
+    np.testing.assert_allclose(sims["late"].read_sensors().joint_efforts, 1.0)
+
+
+def test_without_latency_a_command_acts_at_the_next_step(robot, grid):
+    sim = RebarSim(robot, grid)
+    sim.reset(robot.nominal_configuration(0.4, 0.75, 0.0, 0.5))
+    reference = RebarSim(robot, grid)
+    reference.reset(robot.nominal_configuration(0.4, 0.75, 0.0, 0.5))
+    assert sim.params.latency_s == 0.0
+    moved = _joint_accelerations(sim, 2, {0: _effort(robot, 1.0)})
+    still = _joint_accelerations(reference, 2, {})
+    assert np.all(np.abs(moved - still) > 1e-3)
+
+
+def test_latency_of_one_control_period_in_lockstep_applies_each_command_one_period_late(robot, grid):
+    """Lockstep (one command, then one control period): the efforts read back lag the commands by one period,
+    the newest due command wins, and a reset drops the commands still in flight."""
+    params = SimParameters(latency_s=0.002)
+    sim = RebarSim(robot, grid, params)
+    sim.reset(robot.nominal_configuration(0.4, 0.75, 0.0, 0.5))
+    applied = []
+    for k in range(4):
+        sim.set_command(_effort(robot, k + 1.0))
+        sim.advance()
+        applied.append(sim.read_sensors().joint_efforts[0])
+    assert applied == [0.0, 1.0, 2.0, 3.0]
+    sim.set_command(_effort(robot, 9.0))
+    sim.reset(robot.nominal_configuration(0.4, 0.75, 0.0, 0.5))
+    sim.advance(0.004)
+    np.testing.assert_array_equal(sim.read_sensors().joint_efforts, 0.0)  # 9 N m was in flight: dropped
+
+
+def test_latency_and_model_mismatch_parameters_are_validated():
+    with pytest.raises(ValueError, match=re.escape("latency_s 0.0025 is not a multiple of timestep_s 0.001")):
+        SimParameters(latency_s=0.0025)
+    with pytest.raises(ValueError, match=re.escape("latency_s must be a finite number >= 0")):
+        SimParameters(latency_s=-0.001)
+    with pytest.raises(ValueError, match=re.escape("base_mass_scale must be a finite number > 0, got 0.0")):
+        SimParameters(base_mass_scale=0.0)
+    with pytest.raises(ValueError, match="base_inertia_scale"):
+        SimParameters(base_inertia_scale=float("inf"))
+    with pytest.raises(ValueError, match=re.escape("payload_kg must be a finite number >= 0, got -1.0")):
+        SimParameters(payload_kg=-1.0)
+    with pytest.raises(ValueError, match="payload_position_m must be 3 finite numbers"):
+        SimParameters(payload_position_m=(0.0, float("nan"), 0.0))
+    with pytest.raises(ValueError, match="payload_position_m must be 3 finite numbers"):
+        SimParameters(payload_position_m=(0.1, 0.0))
+    with pytest.raises(ValueError, match="payload_position_m must be 3 finite numbers"):
+        SimParameters(payload_position_m=0.1)
+    assert SimParameters(payload_position_m=[0.1, 0, 0]).payload_position_m == (0.1, 0.0, 0.0)  # YAML and ROS lists
+
+
+def _model_com(sim: RebarSim) -> np.ndarray:
+    """Centre of mass of the whole robot in the MuJoCo model (m, world)."""
+    return sim.data.subtree_com[sim.index.root_body].copy()
+
+
+def test_default_world_has_the_urdf_mass_distribution(robot, grid):
+    sim = RebarSim(robot, grid)
+    q = robot.configuration(np.array([0.4, 0.7, 0.5]), 0.7, robot.nominal_joints + 0.1)
+    sim.reset(q)
+    assert sum(sim.model.body_mass) == pytest.approx(robot.mass_kg, abs=1e-12)
+    assert mujoco.mj_name2id(sim.model, mujoco.mjtObj.mjOBJ_BODY, world.PAYLOAD_BODY) == -1
+    np.testing.assert_allclose(_model_com(sim), robot.com(q), atol=1e-9)
+    urdf = ET.fromstring(robot.config.urdf_path.read_text())
+    trunk_kg = float(urdf.find(f"link[@name='{world.TRUNK_BODY}']/inertial/mass").get("value"))
+    assert sim.model.body(world.TRUNK_BODY).mass[0] == trunk_kg
+
+
+def test_mass_mismatch_scales_the_trunk_and_adds_the_payload_in_the_trunk_frame(robot, grid):
+    """Total mass = URDF + (scale - 1) trunk + payload; the payload moves the CoM towards its trunk-frame offset;
+    the inertia scale scales the trunk's inertia only."""
+    q = robot.configuration(np.array([0.4, 0.7, 0.5]), 0.7, robot.nominal_joints)
+    nominal = RebarSim(robot, grid)
+    trunk_id = nominal.model.body(world.TRUNK_BODY).id
+    trunk_kg = nominal.model.body_mass[trunk_id]
+    offset_m = np.array([0.1, -0.05, 0.08])
+    params = SimParameters(base_mass_scale=1.2, base_inertia_scale=1.5, payload_kg=2.0,
+                           payload_position_m=tuple(offset_m))
+    loaded = RebarSim(robot, grid, params)
+    assert sum(loaded.model.body_mass) == pytest.approx(robot.mass_kg + 0.2 * trunk_kg + 2.0, abs=1e-12)
+    np.testing.assert_allclose(loaded.model.body_inertia[trunk_id], 1.5 * nominal.model.body_inertia[trunk_id])
+    np.testing.assert_allclose(loaded.model.body_ipos[trunk_id], nominal.model.body_ipos[trunk_id])
+    payload = loaded.model.body(world.PAYLOAD_BODY)
+    assert payload.parentid[0] == trunk_id and not any(loaded.model.geom_bodyid == payload.id)  # nothing collides
+    only_payload = RebarSim(robot, grid, SimParameters(payload_kg=2.0, payload_position_m=tuple(offset_m)))
+    for sim in (nominal, only_payload):
+        sim.reset(q)
+    payload_world = only_payload.data.xpos[trunk_id] + only_payload.data.xmat[trunk_id].reshape(3, 3) @ offset_m
+    expected = (robot.mass_kg * robot.com(q) + 2.0 * payload_world) / (robot.mass_kg + 2.0)
+    np.testing.assert_allclose(_model_com(only_payload), expected, atol=1e-9)
+    assert np.linalg.norm(_model_com(only_payload) - _model_com(nominal)) > 0.01

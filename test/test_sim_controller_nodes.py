@@ -1,4 +1,4 @@
-"""sim + controller nodes over DDS: lockstep stand-up, execute-trajectory action, stop, watchdog."""
+"""sim + controller nodes over DDS: lockstep stand-up, execute-trajectory action, fall, stop, watchdog."""
 
 from __future__ import annotations
 
@@ -21,7 +21,7 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import SetBool, Trigger
 
 from rebar_planner import harness as harness_module
-from rebar_planner.core.control.reference import stand_reference_from_state
+from rebar_planner.core.control.reference import CrawlParameters, stand_reference_from_state
 from rebar_planner.core.robot import RobotModel
 from rebar_planner.execution import reset_sim
 from rebar_planner.nodes.conversions import trajectory_to_msg
@@ -154,6 +154,7 @@ def test_lockstep_stand_execute_and_stop(nodes):
     h.spin_until(result_future.done, 120.0, "trajectory result")
     result = result_future.result().result
     assert result.success, result.message
+    assert result.code == ExecuteTrajectory.Result.SUCCEEDED
     assert result.base_position_rms < 0.02
     assert feedback and max(f.time_from_start for f in feedback) > 1.0
     assert all(f.base_position_error < 0.05 for f in feedback)
@@ -188,9 +189,34 @@ def test_lockstep_stand_execute_and_stop(nodes):
     canceled = handle.get_result_async()
     h.spin_until(canceled.done, 60.0, "canceled result")
     assert canceled.result().status == GoalStatus.STATUS_CANCELED
+    assert canceled.result().result.code == ExecuteTrajectory.Result.CANCELED
     count = len(commands.all)
     h.spin_until(lambda: len(commands.all) > count + 5, 30.0, "commands after the cancel")
     assert np.any(np.asarray(commands.all[-1].effort) != 0.0)
+
+    # A shove that throws the robot off its bars during a 6 s goal: the controller detects the fall, ends the
+    # goal on the spot (aborted, code FELL), logs it, and damps only from then on.
+    q = _robot_state(robot, joints.msg, odom.msg)
+    hold = stand_reference_from_state(robot, q[:3], 0.0, robot.foot_positions(q), CrawlParameters(settle_s=5.0))
+    fall_goal = client.send_goal_async(ExecuteTrajectory.Goal(trajectory=trajectory_to_msg(hold)))
+    h.spin_until(fall_goal.done, 30.0, "the goal to be shoved off")
+    handle = fall_goal.result()
+    assert handle.accepted
+    _wait_sim_time(h, odom, _t(odom.msg.header.stamp) + 0.1)
+    t_push = _t(odom.msg.header.stamp)
+    pusher.publish(Float64MultiArray(data=[0.0, 300.0, 0.0, 0.1]))
+    fell = handle.get_result_async()
+    h.spin_until(fell.done, 60.0, "the fall to end the goal")
+    assert _t(odom.msg.header.stamp) - t_push < 1.0  # at once, not at the goal's end
+    assert fell.result().status == GoalStatus.STATUS_ABORTED
+    outcome = fell.result().result
+    assert outcome.code == ExecuteTrajectory.Result.FELL and not outcome.success
+    assert outcome.message.startswith("fell: "), outcome.message
+    count = len(commands.all)
+    h.spin_until(lambda: len(commands.all) > count + 5, 30.0, "commands after the fall")
+    assert np.all(np.asarray(commands.all[-1].effort) == 0.0)
+    log = h.log_dir / "controller.log"
+    h.spin_until(lambda: "safe stop (FELL): fell: " in log.read_text(), 10.0, "the fall in the controller's log")
 
     assert h.call(Trigger, "/stop", Trigger.Request()).success
     # Commands sent before the stop may still be queued (reliable): wait for the first damping-only one.

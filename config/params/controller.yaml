@@ -14,6 +14,9 @@
     fallback_kd: 1.0
     max_reference_friction: 0.5   # MPC/WBC friction cones widen to the reference's use + headroom, up to this
     reference_friction_headroom: 0.0
+    fall_height_drop_m: 0.08      # fall: base this far below the reference's base height (.inf: off)
+    fall_tilt_rad: 0.6            # fall: base z-axis this far from the reference's
+    fall_position_error_m: 0.15   # fall: base this far from the reference's base position
     mpc:
       horizon_steps: 10
       step_dt_s: 0.02

@@ -31,3 +31,9 @@
     noise_orientation_rad: 0.0
     noise_mocap_position_m: 0.0
     noise_mocap_orientation_rad: 0.0
+    latency_s: 0.0                # command + state transport delay, one round-trip figure: a joint command takes
+                                  # effect this much sim time after it arrives (a multiple of timestep_s)
+    base_mass_scale: 1.0          # model mismatch: the MuJoCo trunk's mass times this (the controller keeps the URDF's)
+    base_inertia_scale: 1.0       # and its rotational inertia times this
+    payload_kg: 0.0               # a point mass welded to the trunk (no collision), unknown to the controller
+    payload_position_m: [0.0, 0.0, 0.0]   # where, in the trunk frame; write floats (0.1, not 0): a double array

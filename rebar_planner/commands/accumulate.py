@@ -6,7 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
-from rebar_planner.commands import CommandError
+from rebar_planner.commands import CommandError, add_params_option, checked_params_dir, params_record
 
 DEFAULT_DB = Path("~/.local/share/rebar_planner/experience.sqlite")
 
@@ -20,6 +20,7 @@ def register(subparsers) -> None:
     parser.add_argument("--experience", type=Path, default=DEFAULT_DB, help="experience store (SQLite)")
     parser.add_argument("--servers", type=int, default=1, help="to_server processes to start")
     parser.add_argument("--out", required=True, type=Path, help="output directory")
+    add_params_option(parser)
     parser.set_defaults(func=run)
 
 
@@ -46,6 +47,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.trials < 1 or args.servers < 1:
         raise CommandError(f"--trials and --servers must be at least 1, got {args.trials} and {args.servers}")
+    params_dir = checked_params_dir(args.params_dir)
     try:
         grid = load_grid(grid_path(args.grid))
     except GridError as exc:
@@ -68,7 +70,7 @@ def run(args: argparse.Namespace) -> int:
         bar.set_postfix(goal=sum(r["reached_goal"] for r in records), refresh=True)
 
     jsonl.write_text("".join(json.dumps(r) + "\n" for r in previous))
-    options = StackOptions(grid_path(args.grid), db, servers=args.servers)
+    options = StackOptions(grid_path(args.grid), db, servers=args.servers, params_dir=params_dir)
     try:
         with Harness(log_dir=out / "logs") as harness:
             start_planning_stack(harness, options)
@@ -80,7 +82,7 @@ def run(args: argparse.Namespace) -> int:
     guidance = "without" if args.no_torso_path else "with"
     save_trial_figures(previous + records, out, title=f"{grid.name}: {guidance} torso path")
     summary.update(grid=grid.name, use_torso_path=not args.no_torso_path, trials_this_session=len(records),
-                   experience=str(db))
+                   experience=str(db), **params_record(params_dir))
     (out / "summary.json").write_text(json.dumps(summary, indent=2))
     print(json.dumps(summary))
     return 0 if summary["success"] else 1

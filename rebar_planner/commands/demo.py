@@ -3,7 +3,9 @@
 Every node runs as its own process through the launch-free harness: the planning stack
 (grid_map, torso_planner, to_server x K, contact_planner; rebar_planner/pipeline.py), the
 recorder (all project topics into DIR/bag), then sim + controller (rebar_planner/execution.py).
-DIR gets report.md, summary.json, the figures and the node logs. A part that fails is named
+With ``--params PDIR`` a node reads PDIR/<executable>.yaml where there is one (the installed
+config/params file otherwise); summary.json and report.md say which. DIR gets report.md,
+summary.json, the figures and the node logs. A part that fails is named
 with its reason (one line, exit code 1), and the report is still written with what there is.
 """
 
@@ -20,7 +22,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from rebar_planner.commands import CommandError
+from rebar_planner.commands import CommandError, add_params_option, checked_params_dir, params_record
 
 DEFAULT_TRIALS = 10
 DEFAULT_TIME_BUDGET_S = 540.0  # the whole demo must finish within 10 minutes on a 2-core machine
@@ -41,6 +43,7 @@ def register(subparsers) -> None:
     parser.add_argument("--seed", type=int, default=0, help="seed of the sampled TO targets (default 0)")
     parser.add_argument("--time-budget", type=float, default=DEFAULT_TIME_BUDGET_S, dest="time_budget_s",
                         help=f"wall seconds for the whole run (default {DEFAULT_TIME_BUDGET_S:.0f})")
+    add_params_option(parser)
     parser.set_defaults(func=run)
 
 
@@ -183,6 +186,7 @@ def run(args: argparse.Namespace) -> int:
         raise CommandError(f"--trials and --servers must be at least 1, got {args.trials} and {args.servers}")
     if not args.time_budget_s > 0:
         raise CommandError(f"--time-budget must be positive, got {args.time_budget_s}")
+    params_dir = checked_params_dir(args.params_dir)
     grid_file = grid_path(args.scenario)
     try:
         grid = load_grid(grid_file)
@@ -194,7 +198,8 @@ def run(args: argparse.Namespace) -> int:
     run_ = _Run(args.time_budget_s, out / "logs" / "demo_traceback.txt")
     records: list[dict] = []
     summary: dict[str, Any] = {"scenario": args.scenario, "grid_name": grid.name, "grid_file": str(grid_file),
-                               "trials_requested": args.trials, "servers": args.servers, "seed": args.seed}
+                               "trials_requested": args.trials, "servers": args.servers, "seed": args.seed,
+                               **params_record(params_dir)}
     state: dict[str, Any] = {}
     expected = (PipelineError, HarnessError, ex.ExecutionError, MessageError)
     jsonl = out / "trials.jsonl"
@@ -231,7 +236,7 @@ def run(args: argparse.Namespace) -> int:
         from rebar_planner.nodes.conversions import trajectory_from_msg
 
         trajectory = trajectory_from_msg(state["plan"].trajectory)
-        ex.start_execution_nodes(harness, None if run_.ok("planning stack") else grid_file)
+        ex.start_execution_nodes(harness, None if run_.ok("planning stack") else grid_file, params_dir=params_dir)
         params = ex.ExecutionParameters(max_run_timeout_wall_s=max(run_.left_s() - 30.0, 30.0))
         held_s = (params.first_knot_hold_s if params.start_at_first_knot else 0.0) + params.last_knot_hold_s
         run_s = trajectory.duration_s + held_s  # the executed goal: the plan with its holds
@@ -240,25 +245,29 @@ def run(args: argparse.Namespace) -> int:
                 pbar.n = round(time_from_start_s, 2)
                 pbar.set_postfix(error_mm=f"{1e3 * error_m:.1f}", refresh=True)
 
-            result = ex.execute_trajectory(harness, trajectory, grid, robot, params, on_feedback)
+            result = ex.execute_trajectory(harness, trajectory, grid, robot, params, on_feedback,
+                                           fall_limits=ex.controller_fall_limits(params_dir))
         state["execution"] = result
         summary["execution"] = result.to_dict()
+        if result.fell:
+            raise ex.ExecutionError(f"the robot fell ({result.code.name}): {result.message}")
         if not result.success:
-            raise ex.ExecutionError(f"the controller did not track the plan to its end: {result.message}")
+            raise ex.ExecutionError(f"the controller did not track the plan to its end ({result.code.name}): "
+                                    f"{result.message}")
         missed = tracking_shortfalls(result.tracking)
         if missed:
             raise ex.ExecutionError(f"tracked to its end, but {' and '.join(missed)}")
         return result.message
 
     def start_recorder() -> str:
-        state["recorder"] = ex.start_recorder(harness, out / "bag")
+        state["recorder"] = ex.start_recorder(harness, out / "bag", params_dir=params_dir)
         return f"recording into {out / 'bag'}"
 
     bar = tqdm(total=args.trials, desc=f"accumulating experience on {grid.name}", unit="trial")
     try:
         with Harness(log_dir=out / "logs", env={"PYTHONPATH": str(ex.package_source_root())}) as harness:
             run_.stage("recorder", start_recorder, expected)
-            options = StackOptions(grid_file, out / "experience.sqlite", servers=args.servers)
+            options = StackOptions(grid_file, out / "experience.sqlite", servers=args.servers, params_dir=params_dir)
             run_.stage("planning stack", lambda: start_planning_stack(harness, options), expected)
             if run_.ok("planning stack"):
                 run_.stage("accumulate", do_accumulate, expected)

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from rebar_planner.commands import CommandError
+from rebar_planner.commands import CommandError, add_params_option, checked_params_dir
 from rebar_planner.commands.accumulate import DEFAULT_DB
 
 
@@ -20,6 +20,7 @@ def register(subparsers) -> None:
     parser.add_argument("--servers", type=int, default=1, help="to_server processes to start")
     parser.add_argument("--timeout", type=float, default=600.0, help="planning budget, s")
     parser.add_argument("--out", required=True, type=Path, help="output directory")
+    add_params_option(parser)
     parser.set_defaults(func=run)
 
 
@@ -50,6 +51,7 @@ def run(args: argparse.Namespace) -> int:
     from rebar_planner.paths import grid_path
     from rebar_planner.pipeline import PipelineError, StackOptions, plan, start_planning_stack
 
+    params_dir = checked_params_dir(args.params_dir)
     try:
         grid = load_grid(grid_path(args.grid))
     except GridError as exc:
@@ -60,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     try:
         with Harness(log_dir=args.out / "logs") as harness:
-            start_planning_stack(harness, StackOptions(grid_path(args.grid), db, args.servers))
+            start_planning_stack(harness, StackOptions(grid_path(args.grid), db, args.servers, params_dir=params_dir))
             response = plan(harness, not args.no_torso_path, args.timeout)
     except PipelineError as exc:
         raise CommandError(str(exc)) from None

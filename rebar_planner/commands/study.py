@@ -12,7 +12,7 @@ import json
 import statistics
 from pathlib import Path
 
-from rebar_planner.commands import CommandError
+from rebar_planner.commands import CommandError, add_params_option, checked_params_dir, params_record
 
 CONSECUTIVE = 5
 
@@ -35,6 +35,7 @@ def _common(parser) -> None:
     parser.add_argument("--trials", type=int, default=60, help="trial limit per run")
     parser.add_argument("--servers", type=int, default=1, help="to_server processes")
     parser.add_argument("--out", required=True, type=Path)
+    add_params_option(parser)
 
 
 def run(args: argparse.Namespace, grids: list[str], torso_settings: list[bool]) -> int:
@@ -53,6 +54,7 @@ def run(args: argparse.Namespace, grids: list[str], torso_settings: list[bool]) 
         trials_until,
     )
 
+    params_dir = checked_params_dir(args.params_dir)
     out: Path = args.out
     rows = []
     for spec in grids:
@@ -71,9 +73,10 @@ def run(args: argparse.Namespace, grids: list[str], torso_settings: list[bool]) 
                     records: list[dict] = []
                     try:
                         if not harness.processes:
-                            start_planning_stack(harness, StackOptions(grid_path(spec), db, args.servers))
+                            start_planning_stack(harness, StackOptions(grid_path(spec), db, args.servers,
+                                                                       params_dir=params_dir))
                         else:
-                            restart_contact_planner(harness, db)
+                            restart_contact_planner(harness, db, params_dir=params_dir)
                         with tqdm(total=args.trials, desc=label, unit="trial") as bar:
                             def on_report(record: dict, bar=bar, records=records) -> None:
                                 records.append(record)
@@ -87,7 +90,7 @@ def run(args: argparse.Namespace, grids: list[str], torso_settings: list[bool]) 
                     rows.append({"grid": grid.name, "torso_path": torso, "seed": seed, "trials": len(records),
                                  "first_success": trials_until(records, 1),
                                  "five_consecutive": trials_until(records, CONSECUTIVE)})
-    summary = {"runs": rows, "by_setting": _by_setting(rows)}
+    summary = {"runs": rows, "by_setting": _by_setting(rows), **params_record(params_dir)}
     (out / "study.json").write_text(json.dumps(summary, indent=2))
     _print_table(rows, summary["by_setting"])
     return 0

@@ -5,9 +5,12 @@ three messages with one stamp) is fused and answered with one ``/joint_command``
 ``step`` is the state's control step, so a lockstep simulator can advance. The MPC runs
 when 10 ms (parameter) of node time have passed, the WBC on every state. A watchdog timer
 on the node clock (sim time with ``use_sim_time``) enters the safe stop (zero feed-forward,
-joint damping) when no state arrived for ``state_timeout_s``. Services ``stand`` and ``stop``
-(std_srvs/Trigger); action ``execute_trajectory`` (rebar_msgs_py/ExecuteTrajectory) tracks a
-whole-body reference and reports the base position error as feedback.
+joint damping) when no state arrived for ``state_timeout_s``; the core enters it too when the
+estimated base has fallen. Services ``stand`` and ``stop`` (std_srvs/Trigger); action
+``execute_trajectory`` (rebar_msgs_py/ExecuteTrajectory) tracks a whole-body reference, reports the
+base position error as feedback, and ends with a typed ``code`` (core/control/outcome.py StopCode):
+succeeded at the reference's end, aborted on the tick the controller left tracking (a fall, a stale
+state, an error, a stop), canceled or preempted.
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ from std_srvs.srv import Trigger
 from rebar_planner.core.control.controller import ControllerMode, ControllerParameters, LocomotionController
 from rebar_planner.core.control.estimator import EstimatorParameters
 from rebar_planner.core.control.mpc import MpcParameters
+from rebar_planner.core.control.outcome import StopCode
 from rebar_planner.core.control.reference import Reference
 from rebar_planner.core.control.wbc import WbcParameters
 from rebar_planner.core.robot import RobotModel
@@ -168,14 +172,26 @@ class ControllerNode(Node):
             self.get_logger().warning(f"bad state ignored: {exc}")
             return
         self._last_stamp = stamp
+        was_tracking = self.controller.mode == ControllerMode.TRACKING
         try:
             result = self.controller.tick(stamp)
         except ValueError as exc:
-            self.controller.stop(f"controller error: {exc}")
+            self.controller.stop(f"controller error: {exc}", StopCode.CONTROLLER_ERROR)
             self.get_logger().error(str(exc))
             result = self.controller.tick(stamp)
+        if was_tracking and self.controller.mode == ControllerMode.SAFE_STOP:
+            self._log_stop()
         self._publish(result.command, stamp)
         self._track_goal(stamp, result)
+
+    def _log_stop(self) -> None:
+        """Say why the controller just left tracking: a fall as an error, any other stop as a warning."""
+        code = self.controller.stop_code or StopCode.UNKNOWN
+        line = f"safe stop ({code.name}): {self.controller.stop_reason}"
+        if code == StopCode.FELL:
+            self.get_logger().error(line)
+        else:
+            self.get_logger().warning(line)
 
     def _publish(self, command: JointCommand, stamp: float) -> None:
         step = round(stamp / self.controller.p.wbc_period_s)
@@ -186,24 +202,24 @@ class ControllerNode(Node):
         now = self.now_s()
         if self.controller.mode == ControllerMode.TRACKING and self.controller.is_stale(now):
             result = self.controller.tick(now)  # enters the safe stop
-            self.get_logger().warning(f"safe stop: {self.controller.stop_reason}")
+            self._log_stop()
             self._publish(result.command, now)
-            self._finish_goal(False, self.controller.stop_reason)
+            self._finish_goal(self.controller.stop_code or StopCode.UNKNOWN, self.controller.stop_reason)
 
     # ------------------------------------------------------------------ services and the action
     def _on_stand(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         if self._last_stamp is None:
             response.success, response.message = False, "no robot state received yet"
             return response
-        self._finish_goal(False, "preempted by stand")
+        self._finish_goal(StopCode.PREEMPTED, "preempted by stand")
         self.controller.stand(self._last_stamp)
         self.controller.restart_watchdog(self.now_s())  # building the reference blocked the state callbacks
         response.success, response.message = True, "standing up over the current footholds"
         return response
 
     def _on_stop(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        self.controller.stop("stop requested")
-        self._finish_goal(False, "stopped")
+        self.controller.stop("stop requested", StopCode.STOP_REQUESTED)
+        self._finish_goal(StopCode.STOP_REQUESTED, "stopped")
         response.success, response.message = True, "safe stop: damping only"
         return response
 
@@ -223,12 +239,13 @@ class ControllerNode(Node):
         return GoalResponse.ACCEPT
 
     async def _execute(self, goal_handle) -> ExecuteTrajectory.Result:
-        self._finish_goal(False, "preempted by a new trajectory")
+        self._finish_goal(StopCode.PREEMPTED, "preempted by a new trajectory")
         try:
             reference = Reference(trajectory_from_msg(goal_handle.request.trajectory), self.robot)
         except (MessageError, ValueError) as exc:
             goal_handle.abort()
-            return ExecuteTrajectory.Result(success=False, message=f"bad trajectory: {exc}")
+            return ExecuteTrajectory.Result(success=False, code=StopCode.INVALID_TRAJECTORY,
+                                            message=f"bad trajectory: {exc}")
         self._goal_handle, self._errors = goal_handle, []
         self._goal_done = Future()
         self.controller.execute(reference, self._last_stamp)
@@ -237,7 +254,7 @@ class ControllerNode(Node):
         result = self._goal_result
         if goal_handle.is_cancel_requested:
             goal_handle.canceled()
-        elif result.success:
+        elif result.code == StopCode.SUCCEEDED:
             goal_handle.succeed()
         else:
             goal_handle.abort()
@@ -249,10 +266,12 @@ class ControllerNode(Node):
         if self._goal_handle.is_cancel_requested:
             self.controller.stand(stamp)
             self.controller.restart_watchdog(self.now_s())
-            self._finish_goal(False, "canceled")
+            self._finish_goal(StopCode.CANCELED, "canceled")
             return
-        if self.controller.mode != ControllerMode.TRACKING:
-            self._finish_goal(False, f"controller left tracking: {self.controller.stop_reason}")
+        if self.controller.mode != ControllerMode.TRACKING:  # a fall ends the goal on the tick it was detected
+            code = self.controller.stop_code or StopCode.UNKNOWN
+            reason = self.controller.stop_reason
+            self._finish_goal(code, reason if code == StopCode.FELL else f"controller left tracking: {reason}")
             return
         self._errors.append(tick.base_position_error_m)
         if stamp - self._last_feedback_s >= FEEDBACK_PERIOD_S:
@@ -261,13 +280,15 @@ class ControllerNode(Node):
             self._goal_handle.publish_feedback(feedback)
             self._last_feedback_s = stamp
         if self.controller.finished(stamp):
-            self._finish_goal(True, "trajectory tracked to its end")
+            self._finish_goal(StopCode.SUCCEEDED, "trajectory tracked to its end")
 
-    def _finish_goal(self, success: bool, message: str) -> None:
+    def _finish_goal(self, code: StopCode, message: str) -> None:
+        """End the running goal (if any) with ``code``: success exactly when it is SUCCEEDED."""
         if self._goal_handle is None or self._goal_done is None:
             return
         rms = float(np.sqrt(np.mean(np.square(self._errors)))) if self._errors else 0.0
-        self._goal_result = ExecuteTrajectory.Result(success=success, message=message, base_position_rms=rms)
+        self._goal_result = ExecuteTrajectory.Result(success=code == StopCode.SUCCEEDED, code=int(code),
+                                                     message=message, base_position_rms=rms)
         done, self._goal_handle, self._goal_done = self._goal_done, None, None
         done.set_result(True)
 

@@ -6,6 +6,7 @@ Subscribes ``/rebar_grid`` (latched; the world is built when it arrives) and
 Lockstep mode: the world advances one control period only when the command for the
 current step (JointCommand.step) has arrived; the state is re-sent while it waits.
 Real-time mode: a timer advances it at ``real_time_factor`` with the latest command.
+A command takes effect ``latency_s`` of sim time after it arrives (in lockstep, deterministically).
 Services: ``~/reset`` (std_srvs/Trigger: time restarts at 0 with the robot at rest in the
 configuration of parameter ``reset_configuration`` (pinocchio q: base x y z, quaternion x y z w,
 joints), so that a planned trajectory starts where it was planned; while that parameter is unset
@@ -18,6 +19,7 @@ clear of obstacles) and
 from __future__ import annotations
 
 import dataclasses
+from typing import Any
 
 import numpy as np
 from nav_msgs.msg import Odometry
@@ -38,6 +40,12 @@ from rebar_planner.nodes.qos import LATCHED, RELIABLE, SENSOR
 from rebar_planner.nodes.spin import run_node
 
 REPUBLISH_PERIOD_S = 0.05  # lockstep: re-send the state this often (wall) while no command arrives
+
+
+def ros_parameter_default(value: Any) -> Any:
+    """A dataclass default as a ROS parameter value: a tuple (e.g. a position) becomes a list of floats, so
+    that it is a DOUBLE_ARRAY whatever its literal; SimParameters turns the list back into a tuple."""
+    return [float(x) for x in value] if isinstance(value, tuple) else value
 
 
 def stamp_msg(time_s: float):
@@ -116,7 +124,7 @@ class SimNode(Node):
         self.declare_parameter("reset_configuration", Parameter.Type.DOUBLE_ARRAY)  # unset: the grid start
         defaults = SimParameters()
         for f in dataclasses.fields(SimParameters):
-            self.declare_parameter(f.name, getattr(defaults, f.name))
+            self.declare_parameter(f.name, ros_parameter_default(getattr(defaults, f.name)))
         self.params = SimParameters(**{f.name: self.get_parameter(f.name).value for f in dataclasses.fields(
             SimParameters)})
         robot_file = self.get_parameter("robot_file").value or None  # empty: the default robot

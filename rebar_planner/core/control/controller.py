@@ -1,8 +1,9 @@
 """The locomotion controller: estimator, 100 Hz MPC and 500 Hz WBC around a reference.
 
 Modes: idle (damping), tracking a reference (stand or execute), and a safe stop (zero
-feed-forward, joint damping only) entered on request or when the state goes stale for
-longer than the watchdog timeout. Time is whatever clock the caller uses (sim or wall).
+feed-forward, joint damping only) entered on request, when the state goes stale for
+longer than the watchdog timeout, or when the estimated base has fallen (core/control/fall.py);
+``stop_code`` says which (core/control/outcome.py). Time is whatever clock the caller uses (sim or wall).
 """
 
 from __future__ import annotations
@@ -14,8 +15,10 @@ import numpy as np
 import pinocchio as pin
 
 from rebar_planner.core.control.estimator import EstimatorParameters, StateEstimator
+from rebar_planner.core.control.fall import FallCheck, FallLimits, check_fall
 from rebar_planner.core.control.friction import friction_demand
 from rebar_planner.core.control.mpc import CentroidalMpc, CentroidalState, MpcParameters, MpcSolution
+from rebar_planner.core.control.outcome import StopCode
 from rebar_planner.core.control.reference import CrawlParameters, Reference, stand_reference_from_state
 from rebar_planner.core.control.threads import limit_blas_threads
 from rebar_planner.core.control.wbc import WbcParameters, WbcSolution, WholeBodyController
@@ -24,6 +27,8 @@ from rebar_planner.core.sim.simulator import JointCommand, SensorReading
 
 
 class ControllerMode(enum.Enum):
+    """What the controller commands: damping (idle), the tracked reference, or damping after a stop."""
+
     IDLE = "idle"
     TRACKING = "tracking"
     SAFE_STOP = "safe_stop"
@@ -31,7 +36,7 @@ class ControllerMode(enum.Enum):
 
 @dataclass(frozen=True)
 class ControllerParameters:
-    """Rates, watchdog and safe-stop gains."""
+    """Rates, watchdog, fall limits and safe-stop gains."""
 
     mpc_period_s: float = 0.01  # 100 Hz
     wbc_period_s: float = 0.002  # 500 Hz
@@ -46,6 +51,23 @@ class ControllerParameters:
     # foot-bar friction (0.6) keeps a margin for a contact normal tilted off a round bar's crest.
     max_reference_friction: float = 0.5
     reference_friction_headroom: float = 0.0  # added to the reference's use
+    # Fall detection (core/control/fall.py) on the estimated base against the reference's, each tick while tracking:
+    # beyond any of these the robot has fallen and the controller stops (inf switches one off). Tracked case1 plans
+    # (test/data/plans) stay within 4 mm below, 0.04 rad and 39 mm of their reference (rigid feet: 11 mm, 0.05 rad,
+    # 106 mm, upright); a standing robot shoved sideways for 0.1 s recovers from 135 N (0.125 m off) and falls
+    # from 140 N, its base 0.15 m off about 0.3 s before it sinks 0.08 m.
+    fall_height_drop_m: float = 0.08  # base below the reference's base height
+    fall_tilt_rad: float = 0.6  # base z-axis from the reference's (plans tilt the base at most 0.25 rad)
+    fall_position_error_m: float = 0.15  # base from the reference's base position
+
+    def __post_init__(self) -> None:
+        """Refuse fall limits that are not positive (inf switches one off)."""
+        _ = self.fall_limits  # FallLimits refuses a limit that is not positive
+
+    @property
+    def fall_limits(self) -> FallLimits:
+        """The fall detector's limits."""
+        return FallLimits(self.fall_height_drop_m, self.fall_tilt_rad, self.fall_position_error_m)
 
 
 @dataclass
@@ -80,6 +102,9 @@ class LocomotionController:
         self.reference_start_s = 0.0
         self.last_state_s: float | None = None
         self.stop_reason = ""
+        self.stop_code: StopCode | None = None  # why the last safe stop was entered; None while never stopped
+        self.last_fall_check: FallCheck | None = None  # the latest tick's fall check while tracking
+        self._fall_limits = self.p.fall_limits
         self._q: np.ndarray | None = None
         self._v: np.ndarray | None = None
         self._last_mpc_s = -np.inf
@@ -104,6 +129,8 @@ class LocomotionController:
         self._last_mpc_s = -np.inf
         self.mode = ControllerMode.TRACKING
         self.stop_reason = ""
+        self.stop_code = None
+        self.last_fall_check = None
 
     def stand(self, now_s: float, params: CrawlParameters | None = None) -> None:
         """Rise (or settle) to the nominal height above the feet where they stand now."""
@@ -114,10 +141,11 @@ class LocomotionController:
         p = params or CrawlParameters(stand_up_s=self.p.stand_up_s)
         self.execute(Reference(stand_reference_from_state(self.robot, self._q[0:3], yaw, feet, p), self.robot), now_s)
 
-    def stop(self, reason: str = "stop requested") -> None:
-        """Safe stop: zero feed-forward, damping only."""
+    def stop(self, reason: str = "stop requested", code: StopCode = StopCode.STOP_REQUESTED) -> None:
+        """Safe stop: zero feed-forward, damping only; ``code`` is the typed reason, ``reason`` its words."""
         self.mode = ControllerMode.SAFE_STOP
         self.stop_reason = reason
+        self.stop_code = code
 
     # ------------------------------------------------------------------ output
     def reference_time(self, now_s: float) -> float:
@@ -129,12 +157,17 @@ class LocomotionController:
     def tick(self, now_s: float) -> TickResult:
         """The command for ``now_s``: WBC every call, MPC when its period has elapsed."""
         if self.mode == ControllerMode.TRACKING and self.is_stale(now_s):
-            self.stop(f"state stale: last at {self.last_state_s}, now {now_s:.3f} s")
+            self.stop(f"state stale: last at {self.last_state_s}, now {now_s:.3f} s", StopCode.STATE_STALE)
         if self.mode != ControllerMode.TRACKING or self.reference is None or self._q is None:
             return TickResult(self.safe_command(), self.mode, 0.0, float("nan"))
         t_ref = self.reference_time(now_s)
         ref = self.reference.sample(t_ref)
         q, v = self._q, self._v
+        rotation = pin.Quaternion(q[6], q[3], q[4], q[5]).normalized().matrix()
+        self.last_fall_check = check_fall(q[0:3], rotation, ref.base_position, ref.base_rotation, self._fall_limits)
+        if self.last_fall_check.fell:  # tracking a fallen robot only flails: damp it instead
+            self.stop(f"fell: {self.last_fall_check.describe()}", StopCode.FELL)
+            return TickResult(self.safe_command(), self.mode, t_ref, self.last_fall_check.position_error_m)
         if now_s - self._last_mpc_s >= self.p.mpc_period_s - 1e-9 or self._mpc is None:
             self._mpc = self.mpc.solve(self._centroidal_state(q, v), self.reference, t_ref)
             self._last_mpc_s = now_s

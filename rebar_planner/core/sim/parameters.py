@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TypeVar
@@ -10,6 +11,7 @@ from typing import Any, TypeVar
 import yaml
 
 T = TypeVar("T")
+_MULTIPLE_TOLERANCE = 1e-9  # how far a ratio of durations may be from an integer and still count as a multiple
 
 
 def dataclass_from_ros_yaml(cls: type[T], path: str | Path, node_name: str = "/**") -> T:
@@ -59,12 +61,30 @@ class SimParameters:
     noise_orientation_rad: float = 0.0
     noise_mocap_position_m: float = 0.0
     noise_mocap_orientation_rad: float = 0.0
+    # Command + state transport delay as one round-trip figure: a joint command takes effect this much sim time
+    # after it was set. A multiple of timestep_s; 0: at the next physics step.
+    latency_s: float = 0.0
+    # Model mismatch: the MuJoCo trunk's mass and inertia scaled, and a point payload rigidly attached to the trunk
+    # at payload_position_m (trunk frame). The controller keeps the URDF's model, so the sim's robot differs from it.
+    base_mass_scale: float = 1.0
+    base_inertia_scale: float = 1.0
+    payload_kg: float = 0.0
+    payload_position_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
+        """Refuse settings MuJoCo or the joint driver cannot honour; lists (YAML, ROS) become tuples."""
+        try:
+            position = tuple(float(x) for x in self.payload_position_m)
+        except (TypeError, ValueError):
+            position = ()
+        if len(position) != 3 or not all(math.isfinite(x) for x in position):
+            raise ValueError(f"payload_position_m must be 3 finite numbers (m, trunk frame), got "
+                             f"{self.payload_position_m!r}")
+        object.__setattr__(self, "payload_position_m", position)  # frozen: normalise once, here
         if not (0.0 < self.timestep_s <= self.control_period_s):
             raise ValueError(f"timestep_s must be in (0, control_period_s], got {self.timestep_s}")
         steps = self.control_period_s / self.timestep_s
-        if abs(steps - round(steps)) > 1e-9:
+        if abs(steps - round(steps)) > _MULTIPLE_TOLERANCE:
             raise ValueError(f"control_period_s {self.control_period_s} is not a multiple of timestep_s "
                              f"{self.timestep_s}")
         if self.contact_time_constant_s < 2.0 * self.timestep_s:
@@ -82,10 +102,27 @@ class SimParameters:
             raise ValueError(f"foot_condim must be 1, 3, 4 or 6 (MuJoCo condim), got {self.foot_condim}")
         if self.friction <= 0.0:
             raise ValueError(f"friction must be positive, got {self.friction}")
+        if not (math.isfinite(self.latency_s) and self.latency_s >= 0.0):
+            raise ValueError(f"latency_s must be a finite number >= 0, got {self.latency_s}")
+        if abs(self.latency_steps - self.latency_s / self.timestep_s) > _MULTIPLE_TOLERANCE:
+            raise ValueError(f"latency_s {self.latency_s} is not a multiple of timestep_s {self.timestep_s}: "
+                             f"a command can only take effect at a physics step")
+        for name in ("base_mass_scale", "base_inertia_scale"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f"{name} must be a finite number > 0, got {value}")
+        if not (math.isfinite(self.payload_kg) and self.payload_kg >= 0.0):
+            raise ValueError(f"payload_kg must be a finite number >= 0, got {self.payload_kg}")
 
     @property
     def substeps(self) -> int:
+        """Physics steps per control period."""
         return round(self.control_period_s / self.timestep_s)
+
+    @property
+    def latency_steps(self) -> int:
+        """Physics steps between setting a joint command and its taking effect."""
+        return round(self.latency_s / self.timestep_s)
 
     @classmethod
     def from_yaml(cls, path: str | Path) -> SimParameters:

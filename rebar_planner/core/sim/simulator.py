@@ -2,6 +2,8 @@
 
 Joint commands follow the JointCommand message: ``effort = tau_ff + kp (q_des - q) +
 kd (dq_des - dq)``, clamped to the effort limits and re-evaluated at every physics step.
+A command takes effect ``latency_s`` of sim time after it was set (the robot's command and
+state transport delay as one round-trip figure); until then the previous one is held.
 Sensors: joint encoders, an IMU at the base (orientation, angular velocity, linear
 acceleration) and a motion-capture base pose and twist, each with optional seeded noise.
 Configurations use pinocchio's convention (quaternion x y z w, base twist in the base frame).
@@ -9,6 +11,7 @@ Configurations use pinocchio's convention (quaternion x y z w, base twist in the
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 
 import mujoco
@@ -69,7 +72,8 @@ class RebarSim:
         self.model, self.index = build_world(robot, grid, self.params)
         self.data = mujoco.MjData(self.model)
         self.rng = np.random.default_rng(self.params.seed)
-        self.command = JointCommand.zero(robot.nj)
+        self.command = JointCommand.zero(robot.nj)  # the one in effect now
+        self._pending: deque[tuple[float, JointCommand]] = deque()  # (sim time it takes effect s, command), FIFO
         self._applied = np.zeros(robot.nj)
         self._push_force = np.zeros(3)
         self._push_until_s = -np.inf
@@ -97,16 +101,26 @@ class RebarSim:
         self.data.qvel[3:6] = v[3:6]
         self.data.qvel[self.index.dof_of_joint] = v[6:]
         self.command = JointCommand.zero(self.robot.nj)
+        self._pending.clear()
         self._push_until_s = -np.inf
         mujoco.mj_forward(self.model, self.data)
 
     def set_command(self, command: JointCommand) -> None:
-        """Hold ``command`` until the next one (a zero-order hold, like a joint driver)."""
+        """Hold ``command`` from ``latency_s`` from now until the next one (a zero-order hold, like a joint driver)."""
         for name in ("position", "velocity", "effort", "kp", "kd"):
             value = np.asarray(getattr(command, name), dtype=float)
             if value.shape != (self.robot.nj,) or not np.all(np.isfinite(value)):
                 raise ValueError(f"joint command {name}: expected {self.robot.nj} finite values, got {value}")
-        self.command = command
+        if self.params.latency_steps == 0:
+            self.command = command
+        else:
+            self._pending.append((self.time_s + self.params.latency_s, command))
+
+    def _take_due_command(self) -> None:
+        """Make the newest pending command whose time has come the one in effect (half a step of float slack)."""
+        due_by_s = self.time_s + 0.5 * self.params.timestep_s
+        while self._pending and self._pending[0][0] <= due_by_s:
+            self.command = self._pending.popleft()[1]
 
     def push(self, force_n: np.ndarray, duration_s: float) -> None:
         """Apply an external force (N, world frame) at the base origin for ``duration_s`` from now."""
@@ -118,6 +132,7 @@ class RebarSim:
 
     def step(self) -> None:
         """One physics step with the held command re-evaluated on the current joint state."""
+        self._take_due_command()
         q = self.data.qpos[self.index.qpos_of_joint]
         dq = self.data.qvel[self.index.dof_of_joint]
         self._applied = self.command.torques(q, dq, self.robot.effort_limits)

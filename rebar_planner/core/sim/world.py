@@ -7,6 +7,8 @@ MuJoCo accepts it. Only the foot spheres and the trunk collide, and only with th
 With ``foot_joint: ball`` each foot sphere sits on a damped ball joint at its centre and resists
 rolling (MuJoCo condim 6): a pad whose contact holds while the calf turns over it. The URDF's
 rigid sphere (``fixed``) rolls instead, its centre moving by radius x calf rotation.
+Model mismatch lives here only: the trunk's mass and inertia may be scaled and a point payload
+welded to it (SimParameters), while the controller keeps the URDF's pinocchio model.
 """
 
 from __future__ import annotations
@@ -24,6 +26,8 @@ from rebar_planner.core.sim.parameters import SimParameters
 ROBOT_COLLISION = 2  # contype of robot geoms that touch the world
 WORLD_COLLISION = 2  # conaffinity of world geoms
 ROOT_BODY = "base"
+TRUNK_BODY = "trunk"  # the link holding the body's mass (the root link is a massless frame), fixed to the root
+PAYLOAD_BODY = "payload"
 _MIN_INERTIA = 1e-9
 
 
@@ -83,6 +87,7 @@ def build_world(robot: RobotModel, grid: RebarGrid, params: SimParameters) -> tu
     if root is None:
         raise ValueError(f"URDF {robot.config.urdf_path} has no root link {ROOT_BODY!r}")
     root.add_freejoint(name="floating_base")
+    _apply_mass_mismatch(spec, params)
     imu_site = root.add_site(name="imu", pos=[0.0, 0.0, 0.0])
     del imu_site
     foot_bodies = {robot.config.foot_frames[leg] for leg in robot.legs}
@@ -99,7 +104,7 @@ def build_world(robot: RobotModel, grid: RebarGrid, params: SimParameters) -> tu
             geom.condim = params.foot_condim
             geom.solref = [params.contact_time_constant_s, 1.0]
             geom.solimp = [params.contact_dmin, params.contact_dmax, params.contact_width_m, 0.5, 2.0]
-        elif geom.parent.name == "trunk":
+        elif geom.parent.name == TRUNK_BODY:
             geom.contype, geom.conaffinity = ROBOT_COLLISION, 0
         elif geom.parent.name != "world":
             geom.contype, geom.conaffinity = 0, 0
@@ -114,6 +119,21 @@ def build_world(robot: RobotModel, grid: RebarGrid, params: SimParameters) -> tu
                     objname="imu")
     model = spec.compile()
     return model, _index(model, robot)
+
+
+def _apply_mass_mismatch(spec: mujoco.MjSpec, params: SimParameters) -> None:
+    """Scale the trunk's mass and inertia and weld the payload point mass to it (a mismatch the controller
+    does not know of); the default parameters leave the model as the URDF has it."""
+    trunk = spec.body(TRUNK_BODY)
+    if trunk is None:
+        raise ValueError(f"the URDF has no trunk link {TRUNK_BODY!r} to scale or load")
+    if params.base_mass_scale != 1.0:
+        trunk.mass = trunk.mass * params.base_mass_scale
+    if params.base_inertia_scale != 1.0:
+        trunk.fullinertia = np.asarray(trunk.fullinertia) * params.base_inertia_scale
+    if params.payload_kg > 0.0:  # a point: its own inertia is zero, its offset adds the parallel-axis term
+        trunk.add_body(name=PAYLOAD_BODY, pos=list(params.payload_position_m), mass=params.payload_kg,
+                       ipos=[0.0, 0.0, 0.0], inertia=[0.0, 0.0, 0.0], explicitinertial=True)
 
 
 def _add_environment(spec: mujoco.MjSpec, grid: RebarGrid, params: SimParameters) -> None:
