@@ -12,7 +12,7 @@ import pytest
 
 from rebar_planner.core.grid import Obstacle, RebarGrid, load_grid
 from rebar_planner.core.modes import Mode, ModeFamily
-from rebar_planner.core.to.check import check_transition
+from rebar_planner.core.to.check import CheckTolerances, check_transition
 from rebar_planner.core.to.clearance import (
     clear_along_segment,
     clearance_planes,
@@ -271,6 +271,34 @@ def test_case1_transitions_pass_the_checker(robot, grid, solver, chained):
     first, second = chained[0][2], chained[1][2]
     start = np.concatenate([second.trajectory.base_pose[0], second.trajectory.joint_positions[0]])
     assert np.allclose(start, first.final_state[:robot.nq], atol=1e-9)
+
+
+@pytest.mark.slow
+def test_a_roll_bound_keeps_every_standing_ball_foot_on_its_crest(robot, grid, chained):
+    """Unbounded, a standing foot turns with its calf about its bar's axis (a rigid ball foot would roll off
+    the crest); with ``max_stance_roll_m`` the same transitions keep that roll within the bound, and the
+    checker (pinocchio, exact angles) agrees."""
+    mu = TOParameters().friction_coefficient
+    free = [check_transition(robot, grid, source, destination, result.trajectory, result.landing_coparameter,
+                             mu).stance_roll_m for source, destination, result in chained]
+    bound_m = 0.5 * min(free)
+    assert bound_m > 1e-4
+    bounded = TransitionSolver(robot, TOParameters(solver="ipopt", max_stance_roll_m=bound_m))
+    modes = list(straight_lead(robot, grid, 2).modes)
+    state = None
+    for i in range(2):
+        result = bounded.solve(grid, modes[i], modes[i + 1], state, seed=i)
+        assert result.success, result.message
+        report = check_transition(robot, grid, modes[i], modes[i + 1], result.trajectory,
+                                  result.landing_coparameter, bounded.params.friction_coefficient,
+                                  max_stance_roll_m=bound_m)
+        assert report.ok, report.failures
+        assert report.stance_roll_m <= bound_m + CheckTolerances().roll_m
+        modes = with_landing(modes, i, modes[i].family.swing_leg, result.landing_coparameter)
+        state = result.final_state
+    tampered = check_transition(robot, grid, *chained[0][:2], chained[0][2].trajectory,
+                                chained[0][2].landing_coparameter, mu, max_stance_roll_m=bound_m)
+    assert any("rolls" in failure for failure in tampered.failures)
 
 
 @pytest.mark.slow

@@ -25,6 +25,7 @@
     landing_clearance_m: 0.003       # touch-down gap to other bars and obstacles (the next lift-off starts there)
     swing_clearance_m: 0.005         # gap to every bar, the landing bar too, but near lift-off and touch-down
     swing_clearance_knots: 3         # knots after lift-off and before touch-down without that gap
+    max_stance_roll_m: 0.0           # a standing ball foot rolls across its bar at most this much per transition (0: free)
     landing_search_step_m: 0.005     # x_des moves a landing blocked by a bar or obstacle to the nearest free point (this spacing)
     warm_start_cache: 256            # last solution per edge, reused as the first attempt's initial guess
     warm_start_coparameter_digits: 4

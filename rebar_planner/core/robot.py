@@ -146,6 +146,11 @@ class RobotModel:
         """World positions (4, 3) of the foot frames (sphere centres), leg order, m."""
         return self.frame_positions(q, self.foot_frame_ids)
 
+    def foot_rotations(self, q: np.ndarray) -> np.ndarray:
+        """World rotations (4, 3, 3) of the foot frames, leg order: a rigid ball foot turns with them."""
+        pin.framesForwardKinematics(self.model, self.data, q)
+        return np.array([self.data.oMf[i].rotation for i in self.foot_frame_ids])
+
     def com(self, q: np.ndarray) -> np.ndarray:
         """Centre of mass (m)."""
         return pin.centerOfMass(self.model, self.data, q).copy()

@@ -13,6 +13,8 @@ import argparse
 import json
 from pathlib import Path
 
+import yaml
+
 from rebar_planner.core.accumulate import AccumulateParameters, ExperienceAccumulator, TransitionOutcome
 from rebar_planner.core.experience import Experience, ExperienceParameters
 from rebar_planner.core.grid import load_grid
@@ -28,14 +30,17 @@ from rebar_planner.core.trajectory import WholeBodyTrajectory
 CONFIG = Path(__file__).resolve().parents[2] / "config"
 
 
-def accumulated_plan(grid_name: str, seed: int, trials: int) -> tuple[dict, WholeBodyTrajectory] | None:
-    """plan.json's document and the trajectory of the first trial that reaches the goal (None: none did)."""
+def accumulated_plan(grid_name: str, seed: int, trials: int, to_changes: dict | None = None
+                     ) -> tuple[dict, WholeBodyTrajectory] | None:
+    """plan.json's document and the trajectory of the first trial that reaches the goal (None: none did);
+    ``to_changes`` override TO parameters of config/params/to_server.yaml."""
     robot, grid = RobotModel.from_yaml(), load_grid(CONFIG / "grids" / f"{grid_name}.yaml")
     params = load_search_parameters()
     planner = GridPlanner(grid, robot, params, load_or_fit_reachability(robot, params.reachability))
     experience = Experience.for_grid(grid, ExperienceParameters.from_yaml(CONFIG / "params" / "experience.yaml"),
                                      robot.nominal_foot_offsets)
     to = TOParameters.from_yaml(CONFIG / "params" / "to_server.yaml")
+    to = to.replace(**{k: type(getattr(to, k))(v) for k, v in (to_changes or {}).items()})
     solver = TransitionSolver(robot, to)
     count = [1000 * seed]
 
@@ -78,8 +83,10 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--trials", type=int, default=15)
     parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--to", nargs="*", default=[], metavar="NAME=VALUE", help="TO parameters to override")
     args = parser.parse_args()
-    found = accumulated_plan(args.grid, args.seed, args.trials)
+    changes = {name: yaml.safe_load(value) for name, value in (item.split("=", 1) for item in args.to)}
+    found = accumulated_plan(args.grid, args.seed, args.trials, changes)
     if found is None:
         raise SystemExit(f"no trial of {args.trials} reached the goal")
     document, trajectory = found

@@ -16,6 +16,7 @@ from scipy.spatial.transform import Rotation
 from rebar_planner.core.grid import RebarGrid
 from rebar_planner.core.modes import Mode
 from rebar_planner.core.robot import RobotModel
+from rebar_planner.core.rolling import stance_roll_m
 from rebar_planner.core.to.clearance import bar_body, sphere_distance
 from rebar_planner.core.trajectory import WholeBodyTrajectory
 
@@ -28,6 +29,7 @@ class CheckTolerances:
     force_n: float = 1e-4
     dynamics: float = 1e-4  # N s for momentum, m and rad for the pose, per step
     clearance_m: float = 1e-5  # a foot resting on a bar touches it: allow round-off
+    roll_m: float = 1e-4  # the TO bounds the roll's small-angle form, this checker the exact angle
 
 
 @dataclass
@@ -40,6 +42,7 @@ class CheckReport:
     swing_force_n: float = 0.0
     dynamics_residual: float = 0.0
     min_clearance_m: float = np.inf
+    stance_roll_m: float = 0.0  # largest roll of a standing foot across its bar (m), from the first knot
     failures: list[str] = field(default_factory=list)
 
     @property
@@ -56,8 +59,11 @@ def _euler_rate_inverse(euler_zyx: np.ndarray) -> np.ndarray:
 
 def check_transition(robot: RobotModel, grid: RebarGrid, source: Mode, destination: Mode,
                      trajectory: WholeBodyTrajectory, landing_coparameter: float, friction_coefficient: float,
-                     gravity_mps2: float = 9.81, tol: CheckTolerances = CheckTolerances()) -> CheckReport:
-    """Re-check every constraint of eq. 9 on the trajectory's knots; ``report.ok`` if all hold."""
+                     gravity_mps2: float = 9.81, tol: CheckTolerances = CheckTolerances(),
+                     max_stance_roll_m: float = 0.0) -> CheckReport:
+    """Re-check every constraint of eq. 9 on the trajectory's knots; ``report.ok`` if all hold.
+
+    ``max_stance_roll_m`` > 0 also bounds how far each standing foot rolls across its bar (core/rolling.py)."""
     report = CheckReport()
     legs = list(robot.legs)
     swing = legs.index(source.family.swing_leg)
@@ -103,6 +109,16 @@ def check_transition(robot: RobotModel, grid: RebarGrid, source: Mode, destinati
                                                         trajectory.momentum[k + 1], f,
                                                         trajectory.joint_velocities[k], feet - contact_offset,
                                                         float(dt[k]), gravity_mps2))
+    bars_under = dict(zip(stance, (bar for _, bar in source.family.stance), strict=True))
+    below_lift_off = lift_off - np.array([0.0, 0.0, radius + 0.5 * grid.bar_diameter_m])
+    bars_under[swing] = grid.nearest_bar_point(below_lift_off).bar_id
+    for leg, bar_id in bars_under.items():
+        standing = qs if leg != swing else qs[:support + 1]
+        report.stance_roll_m = max(report.stance_roll_m,
+                                   float(np.abs(stance_roll_m(robot, grid, standing, leg, bar_id)).max()))
+    if max_stance_roll_m > 0.0 and report.stance_roll_m > max_stance_roll_m + tol.roll_m:
+        report.failures.append(f"a standing foot rolls {report.stance_roll_m:.2e} m across its bar (bound "
+                               f"{max_stance_roll_m:.2e} m)")
     if report.foothold_error_m > tol.foothold_m:
         report.failures.append(f"stance foot (or the swing foot before lift-off) {report.foothold_error_m:.2e} m "
                                f"off its bar point")

@@ -50,6 +50,7 @@ class TransitionGeometry:
     landing_end: np.ndarray  # ... at chi = 1
     landing_guess: float  # the destination mode's coparameter of the landing foot
     next_swing_leg: str  # the destination mode's swing leg: it lifts off right after this transition
+    stance_bar_ids: tuple[int, ...] = ()  # the bar under each stance foot, in stance_legs order
 
     def landing_target(self, chi: float) -> np.ndarray:
         return self.landing_start + chi * (self.landing_end - self.landing_start)
@@ -108,7 +109,8 @@ def transition_geometry(robot: RobotModel, grid: RebarGrid, source: Mode, destin
         swing_leg=swing, stance_legs=source.family.stance_legs, stance_targets=targets, landing_bar_id=bar_id,
         landing_start=robot.foot_target_above_bar(bar.start, bar.diameter_m),
         landing_end=robot.foot_target_above_bar(bar.end, bar.diameter_m),
-        landing_guess=destination.coparameter_of(swing), next_swing_leg=destination.family.swing_leg)
+        landing_guess=destination.coparameter_of(swing), next_swing_leg=destination.family.swing_leg,
+        stance_bar_ids=tuple(bar_id for _, bar_id in source.family.stance))
 
 
 def swing_spline(lift_off: np.ndarray, landing: np.ndarray, apex_height_m: float, knots: int,

@@ -54,6 +54,11 @@ class TOParameters:
     # tracking error hit it.
     swing_clearance_m: float = 0.005
     swing_clearance_knots: int = 3
+    # A rigid ball foot rolls with its calf: turning about the axis of the bar under it moves the sphere's centre
+    # across that bar by foot radius x angle (a 12.7 mm bar walks off under 6 mm). Within a transition each foot
+    # that stands (stance feet, and the swing foot until lift-off) rolls across its bar by at most this (m), from
+    # its orientation at the transition's first knot. A stance spans about three transitions of a crawl. 0: free.
+    max_stance_roll_m: float = 0.0
     landing_search_step_m: float = 0.005  # x_des moves a blocked landing to a free bar point found at this spacing
     cost_max: float = 1.0e4  # J_max: a larger optimal cost is reported COST_ABOVE_MAX
     solver: str = "ipopt"  # sqp | ipopt | fatrop
@@ -96,6 +101,8 @@ class TOParameters:
                              f"flight), got {self.approach_knots}")
         if self.min_stance_force_n < 0.0:
             raise ValueError(f"min_stance_force_n must be >= 0 N, got {self.min_stance_force_n}")
+        if self.max_stance_roll_m < 0.0:
+            raise ValueError(f"max_stance_roll_m must be >= 0 m (0: unbounded), got {self.max_stance_roll_m}")
         if self.clearance_slots < 1:
             raise ValueError(f"clearance_slots must be >= 1, got {self.clearance_slots}")
 

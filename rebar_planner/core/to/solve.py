@@ -75,6 +75,19 @@ def configuration_from_state(x: np.ndarray, nj: int) -> tuple[np.ndarray, np.nda
     return q, np.array(x[..., 0:6])
 
 
+def standing_bar_axes(grid: RebarGrid, geometry, stance_ids: list[int], swing_id: int, lift_off: np.ndarray,
+                      foot_radius_m: float) -> np.ndarray:
+    """(4, 3) unit axis of the bar under each foot at a transition's first knot, leg order: the stance feet's
+    bars, and for the swing foot the bar its lift-off point rests on."""
+    axes = np.zeros((4, 3))
+    for leg, bar_id in zip(stance_ids, geometry.stance_bar_ids, strict=True):
+        axes[leg] = grid.bar(bar_id).direction / np.linalg.norm(grid.bar(bar_id).direction)
+    below = np.asarray(lift_off, dtype=float) - np.array([0.0, 0.0, foot_radius_m + 0.5 * grid.bar_diameter_m])
+    bar = grid.bar(grid.nearest_bar_point(below).bar_id)
+    axes[swing_id] = bar.direction / np.linalg.norm(bar.direction)
+    return axes
+
+
 def validate_transition(source: Mode, destination: Mode) -> None:
     """Raise ValueError unless ``destination`` follows ``source`` (core/modes.py semantics).
 
@@ -240,12 +253,14 @@ class TransitionSolver:
         stance_ids = [legs.index(leg) for leg in geometry.stance_legs]
         swing_id = legs.index(geometry.swing_leg)
         path = desired.swing_path  # path[0]: the lift-off point, held through the support phase
+        roll_axes = standing_bar_axes(grid, geometry, stance_ids, swing_id, path[0], robot.config.foot_radius_m)
         iterations, outcome = 0, None
         for _ in range(max(1, p.clearance_rounds)):
             planes = clearance_planes(path, radius, en_route, p.clearance_slots, p.clearance_activation_m)
             planes[-1] = clearance_planes(path[-1:], radius, bodies, p.clearance_slots, p.clearance_activation_m)[0]
             pv = problem.parameter_vector(xdes, planes, stance_ids, swing_id, geometry.stance_targets,
-                                          geometry.landing_start, geometry.landing_end, path[0], self.weights)
+                                          geometry.landing_start, geometry.landing_end, path[0], self.weights,
+                                          robot.foot_rotations(desired.initial_configuration), roll_axes)
             outcome = self.solvers.solve(method, w0, pv, bounds, budget - iterations, previous=outcome)
             iterations += outcome.iterations
             if not outcome.converged or iterations >= budget:

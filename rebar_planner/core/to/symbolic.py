@@ -1,6 +1,6 @@
 """Symbolic kinematics of the robot for the TO (paper section III-A, eq. 1-2), in casadi.
 
-Foot positions, the CoM and the centroidal momentum matrix ``A(q)`` come from
+Foot positions and orientations, the CoM and the centroidal momentum matrix ``A(q)`` come from
 ``adam-robotics`` on a sanitised copy of the robot's URDF. The base pose is written as a
 position and ZYX Euler angles ``(yaw, pitch, roll)``; base velocities are in adam's mixed
 representation ``[p_dot (world), omega (world)]``, so that ``h = A_b [p_dot; omega] + A_j v_j``.
@@ -87,7 +87,8 @@ def homogeneous(base_xyz: cs.SX, euler_zyx: cs.SX) -> cs.SX:
 
 
 class SymbolicRobot:
-    """casadi functions of ``(base_xyz, euler_zyx, joints)``: feet, CoM, CMM; built once per robot."""
+    """casadi functions of ``(base_xyz, euler_zyx, joints)``: feet, their rotations, CoM, CMM; built once per
+    robot."""
 
     def __init__(self, robot: RobotModel) -> None:
         self.robot = robot
@@ -101,13 +102,14 @@ class SymbolicRobot:
         self.nj = robot.nj
         p, e, s = cs.SX.sym("p", 3), cs.SX.sym("e", 3), cs.SX.sym("s", self.nj)
         H = homogeneous(p, e)
-        feet = cs.horzcat(*[
-            self.kindyn.forward_kinematics(robot.config.foot_frames[leg], H, s)[:3, 3] for leg in robot.legs
-        ]).T
+        placements = [self.kindyn.forward_kinematics(robot.config.foot_frames[leg], H, s) for leg in robot.legs]
+        feet = cs.horzcat(*[placement[:3, 3] for placement in placements]).T
+        rotations = cs.horzcat(*[placement[:3, :3] for placement in placements])  # (3, 12): leg l in columns 3l..
         com = self.kindyn.CoM_position(H, s)
         cmm = self.kindyn.centroidal_momentum_matrix(H, s)
         args, names = [p, e, s], ["base_xyz", "euler_zyx", "joints"]
         self.feet = cs.Function("feet", args, [feet], names, ["feet"], {"cse": True})
+        self.foot_rotations = cs.Function("foot_rotations", args, [rotations], names, ["rotations"], {"cse": True})
         self.com = cs.Function("com", args, [com], names, ["com"], {"cse": True})
         self.cmm = cs.Function("cmm", args, [cmm], names, ["cmm"], {"cse": True})
 

@@ -5,7 +5,8 @@ numeric parameters (x_des, footholds, landing bar, clearance half-spaces) and bo
 (x0, which foot swings). A transition opens with a support phase of ``support_knots`` in which
 the swing foot still stands and bears weight (four feet down, so the CoM can cross into the
 next support triangle), then the foot lifts off, and over its last ``approach_knots`` it comes
-straight down. Per-stage functions are SX, mapped over the horizon; the NLP is MX with decision
+straight down. Each foot that stands rolls across its bar by at most ``max_stance_roll_m`` (a
+rigid ball foot turning with its calf). Per-stage functions are SX, mapped over the horizon; the NLP is MX with decision
 variables interleaved stage by stage ``[x0, u0, x1, ..., xN]``, as fatrop
 needs. State ``x = [h (6), p_b (3), euler_zyx (3), q_j (nj), chi (1)]``, input
 ``u = [f (4 x 3), v_j (nj)]``; the landing coparameter chi rides in the state (chi' = 0).
@@ -71,8 +72,9 @@ class TransitionProblem:
         self.N, self.M = params.knots, params.clearance_slots
         nx, nu = self.layout.nx, self.layout.nu
         # Global parameters: Q, R, Q_f, stance selection S (3x4), swing selector s (4),
-        # stance foot targets (3x3), landing segment ends a, b, the swing foot's lift-off point.
-        self.n_global = 2 * nx + nu + 12 + 4 + 9 + 6 + 3
+        # stance foot targets (3x3), landing segment ends a, b, the swing foot's lift-off point, each foot's
+        # rotation at the first knot (4 x 3x3) and the axis of the bar it stands on (4 x 3).
+        self.n_global = 2 * nx + nu + 12 + 4 + 9 + 6 + 3 + 36 + 12
         functions, curvature = self._stage_functions()
         compiled = compile_functions(functions, robot.config.name, without_derivatives=curvature)
         self.compiled = compiled is not None
@@ -84,7 +86,8 @@ class TransitionProblem:
 
     def _split_global(self, gp: cs.SX) -> dict[str, cs.SX]:
         nx, nu = self.layout.nx, self.layout.nu
-        sizes = {"Q": nx, "R": nu, "Qf": nx, "S": 12, "s": 4, "targets": 9, "a": 3, "b": 3, "lift_off": 3}
+        sizes = {"Q": nx, "R": nu, "Qf": nx, "S": 12, "s": 4, "targets": 9, "a": 3, "b": 3, "lift_off": 3,
+                 "rest_rotations": 36, "roll_axes": 12}
         out, i = {}, 0
         for name, n in sizes.items():
             out[name] = gp[i:i + n]
@@ -134,28 +137,49 @@ class TransitionProblem:
         chi = x[L.coparameter]
         landing = swing - (g["a"] + chi * (g["b"] - g["a"]))
         approach = landing[:2]  # zero while the swing foot comes straight down onto its landing point
-        knot = cs.Function("to_knot", [x, planes, gp], [stance, clearance, hold, approach],
-                           ["x", "planes", "gp"], ["stance", "clearance", "hold", "approach"], opts)
+        rolled = self._rolled_across_bars(pb, e, qj, g)
+        roll = cs.vertcat(g["S"] @ rolled, cs.dot(g["s"], rolled))  # stance feet, then the swing foot
+        knot = cs.Function("to_knot", [x, planes, gp], [stance, clearance, hold, approach, roll],
+                           ["x", "planes", "gp"], ["stance", "clearance", "hold", "approach", "roll"], opts)
         terminal = cs.Function("to_terminal", [x, gp], [landing], ["x", "gp"], ["landing"],
                                {"cse": True, "is_diff_in": [True, False]})
         # Constraint curvature for the exact Lagrangian Hessian; friction is linear in u and adds none.
         lam_dynamics, lam_stance = cs.SX.sym("lam_dynamics", L.nx), cs.SX.sym("lam_stance", 9)
         lam_clearance, lam_landing = cs.SX.sym("lam_clearance", self.M), cs.SX.sym("lam_landing", 3)
         lam_hold, lam_approach = cs.SX.sym("lam_hold", 3), cs.SX.sym("lam_approach", 2)
+        lam_roll = cs.SX.sym("lam_roll", N_LEGS)
         z = cs.vertcat(x, u)
         stage_curvature = cs.Function(
             "to_stage_curvature", [x, u, gp, lam_dynamics], [cs.hessian(cs.dot(lam_dynamics, x_next), z)[0]],
             ["x", "u", "gp", "lam"], ["hess"], {"cse": True})
         knot_lagrangian = (cs.dot(lam_stance, stance) + cs.dot(lam_clearance, clearance) + cs.dot(lam_hold, hold)
-                           + cs.dot(lam_approach, approach))
+                           + cs.dot(lam_approach, approach) + cs.dot(lam_roll, roll))
         knot_curvature = cs.Function(
-            "to_knot_curvature", [x, planes, gp, lam_stance, lam_clearance, lam_hold, lam_approach],
+            "to_knot_curvature", [x, planes, gp, lam_stance, lam_clearance, lam_hold, lam_approach, lam_roll],
             [cs.hessian(knot_lagrangian, x)[0]],
-            ["x", "planes", "gp", "lam_stance", "lam_clearance", "lam_hold", "lam_approach"], ["hess"], {"cse": True})
+            ["x", "planes", "gp", "lam_stance", "lam_clearance", "lam_hold", "lam_approach", "lam_roll"], ["hess"],
+            {"cse": True})
         terminal_curvature = cs.Function(
             "to_terminal_curvature", [x, gp, lam_landing], [cs.hessian(cs.dot(lam_landing, landing), x)[0]],
             ["x", "gp", "lam"], ["hess"], {"cse": True})
         return [stage, knot, terminal], [stage_curvature, knot_curvature, terminal_curvature]
+
+    def _rolled_across_bars(self, pb: cs.SX, e: cs.SX, qj: cs.SX, g: dict[str, cs.SX]) -> cs.SX:
+        """(4,) how far (m) each foot sphere's centre has rolled across its bar since the first knot.
+
+        A sphere of radius r rolling on a bar turns about the bar's axis a; its centre then moves r times
+        the angle across the bar. The angle is a . vee(R R0^T), the small-angle rotation vector (world) of the
+        foot's rotation R from its first-knot rotation R0.
+        """
+        rotations = self.sym.foot_rotations(pb, e, qj)
+        radius = self.robot.config.foot_radius_m
+        rolled = []
+        for leg in range(N_LEGS):
+            relative = rotations[:, 3 * leg:3 * leg + 3] @ cs.reshape(g["rest_rotations"][9 * leg:9 * leg + 9], 3, 3).T
+            vee = 0.5 * cs.vertcat(relative[2, 1] - relative[1, 2], relative[0, 2] - relative[2, 0],
+                                   relative[1, 0] - relative[0, 1])
+            rolled.append(radius * cs.dot(g["roll_axes"][3 * leg:3 * leg + 3], vee))
+        return cs.vertcat(*rolled)
 
     # --- the NLP --------------------------------------------------------------------------
 
@@ -169,7 +193,8 @@ class TransitionProblem:
         GP = cs.MX.sym("gp", self.n_global)
         Xs, Us = cs.horzcat(*X[:N]), cs.horzcat(*U)
         x_next, friction = self.stage_fn.map(N, "serial")(Xs, Us, GP)
-        stance, clearance, hold, approach = self.knot_fn.map(N, "serial")(cs.horzcat(*X[1:]), PLANES[:, 1:], GP)
+        stance, clearance, hold, approach, roll = self.knot_fn.map(N, "serial")(cs.horzcat(*X[1:]), PLANES[:, 1:],
+                                                                                GP)
         landing = self.terminal_fn(X[N], GP)
         weights = self._weights(GP)
         cost = (cs.sum2(weights["Q"].T @ (Xs - XDES[:, :N]) ** 2) + cs.sum2(weights["R"].T @ Us ** 2)
@@ -181,11 +206,12 @@ class TransitionProblem:
             g += [X[k + 1] - x_next[:, k], friction[:, k]]
             self.g_kinds += [("dynamics", nx), ("friction", FRICTION_ROWS)]
             if k > 0:
-                g += [stance[:, k - 1], clearance[:, k - 1], hold[:, k - 1], approach[:, k - 1]]
-                self.g_kinds += [("stance", 9), ("clearance", M), ("hold", 3), ("approach", 2)]
+                g += [stance[:, k - 1], clearance[:, k - 1], hold[:, k - 1], approach[:, k - 1], roll[:, k - 1]]
+                self.g_kinds += [("stance", 9), ("clearance", M), ("hold", 3), ("approach", 2), ("roll", N_LEGS)]
         w.append(X[N])
-        g += [stance[:, N - 1], clearance[:, N - 1], hold[:, N - 1], approach[:, N - 1], landing]
-        self.g_kinds += [("stance", 9), ("clearance", M), ("hold", 3), ("approach", 2), ("landing", 3)]
+        g += [stance[:, N - 1], clearance[:, N - 1], hold[:, N - 1], approach[:, N - 1], roll[:, N - 1], landing]
+        self.g_kinds += [("stance", 9), ("clearance", M), ("hold", 3), ("approach", 2), ("roll", N_LEGS),
+                         ("landing", 3)]
         self.n_w = N * (nx + nu) + nx
         self.p_sizes = (nx * (N + 1), 4 * M * (N + 1), self.n_global)
         self._gp_symbol = GP
@@ -236,7 +262,8 @@ class TransitionProblem:
         stage = cs.horzsplit(stage_fn.map(N, "serial")(cs.horzcat(*X[:N]), cs.horzcat(*U), gp, -columns("dynamics")),
                              nx + nu)
         knot = cs.horzsplit(knot_fn.map(N, "serial")(cs.horzcat(*X[1:]), planes[:, 1:], gp, columns("stance"),
-                                                       columns("clearance"), columns("hold"), columns("approach")),
+                                                       columns("clearance"), columns("hold"), columns("approach"),
+                                                       columns("roll")),
                             nx)
         terminal = terminal_fn(X[N], gp, columns("landing"))
         blocks = [stage[0]] + [stage[k] + cs.diagcat(knot[k - 1], cs.MX(nu, nu)) for k in range(1, N)]
@@ -265,12 +292,12 @@ class TransitionProblem:
         planes = cs.reshape(self.p_symbol[xdes_size:xdes_size + planes_size], 4 * M, N + 1)[:, 1:]
         gp = self._gp_symbol
         x_next, friction = self.stage_fn.map(N, "serial")(Xs, Us, gp)
-        stance, clearance, hold, approach = self.knot_fn.map(N, "serial")(cs.horzcat(*X[1:]), planes, gp)
+        stance, clearance, hold, approach, roll = self.knot_fn.map(N, "serial")(cs.horzcat(*X[1:]), planes, gp)
         stage = self.stage_fn.jacobian().map(N, "serial")(
             x=Xs, u=Us, gp=gp, out_x_next=x_next, out_friction=friction)
         knot = self.knot_fn.jacobian().map(N, "serial")(
             x=cs.horzcat(*X[1:]), planes=planes, gp=gp, out_stance=stance, out_clearance=clearance, out_hold=hold,
-            out_approach=approach)
+            out_approach=approach, out_roll=roll)
         landing = self.terminal_fn(X[N], gp)
         landing_x = self.terminal_fn.jacobian()(x=X[N], gp=gp, out_landing=landing)["jac_landing_x"]
 
@@ -281,6 +308,7 @@ class TransitionProblem:
         fric_x, fric_u = blocks(stage["jac_friction_x"], nx), blocks(stage["jac_friction_u"], nu)
         stance_x, clear_x = blocks(knot["jac_stance_x"], nx), blocks(knot["jac_clearance_x"], nx)
         hold_x, approach_x = blocks(knot["jac_hold_x"], nx), blocks(knot["jac_approach_x"], nx)
+        roll_x = blocks(knot["jac_roll_x"], nx)
         identity = cs.MX(cs.DM.eye(nx))
         rows, values = [], []
         for k in range(N):  # the constraint order of _build_nlp
@@ -288,21 +316,23 @@ class TransitionProblem:
                     cs.horzcat(fric_x[k], fric_u[k], cs.MX(FRICTION_ROWS, nx))]
             if k > 0:
                 band += [cs.horzcat(stance_x[k - 1], cs.MX(9, nu + nx)), cs.horzcat(clear_x[k - 1], cs.MX(M, nu + nx)),
-                         cs.horzcat(hold_x[k - 1], cs.MX(3, nu + nx)), cs.horzcat(approach_x[k - 1], cs.MX(2, nu + nx))]
+                         cs.horzcat(hold_x[k - 1], cs.MX(3, nu + nx)), cs.horzcat(approach_x[k - 1], cs.MX(2, nu + nx)),
+                         cs.horzcat(roll_x[k - 1], cs.MX(N_LEGS, nu + nx))]
             band = cs.vertcat(*band)
             left, right = k * (nx + nu), self.n_w - (k + 1) * (nx + nu) - nx
             rows.append(cs.horzcat(cs.MX(band.shape[0], left), band, cs.MX(band.shape[0], right)))
             values += [X[k + 1] - x_next[:, k], friction[:, k]]
-            values += [stance[:, k - 1], clearance[:, k - 1], hold[:, k - 1], approach[:, k - 1]] if k else []
-        last = cs.vertcat(stance_x[N - 1], clear_x[N - 1], hold_x[N - 1], approach_x[N - 1], landing_x)
+            values += [stance[:, k - 1], clearance[:, k - 1], hold[:, k - 1], approach[:, k - 1],
+                       roll[:, k - 1]] if k else []
+        last = cs.vertcat(stance_x[N - 1], clear_x[N - 1], hold_x[N - 1], approach_x[N - 1], roll_x[N - 1], landing_x)
         rows.append(cs.horzcat(cs.MX(last.shape[0], N * (nx + nu)), last))
-        values += [stance[:, N - 1], clearance[:, N - 1], hold[:, N - 1], approach[:, N - 1], landing]
+        values += [stance[:, N - 1], clearance[:, N - 1], hold[:, N - 1], approach[:, N - 1], roll[:, N - 1], landing]
         return cs.Function("to_constraint_jacobian", [self.w_symbol, self.p_symbol],
                            [cs.vertcat(*values), cs.vertcat(*rows)], ["x", "p"], ["g", "jac_g_x"])
 
     def multiplier_rows(self) -> dict[str, np.ndarray]:
-        """Rows of g by kind, (blocks, size): dynamics and friction per stage, stance, clearance, hold and
-        approach per knot 1..N, landing."""
+        """Rows of g by kind, (blocks, size): dynamics and friction per stage, stance, clearance, hold,
+        approach and roll per knot 1..N, landing."""
         rows: dict[str, list[np.ndarray]] = {}
         start = 0
         for kind, size in self.g_kinds:
@@ -320,7 +350,8 @@ class TransitionProblem:
         and its pyramid rows are free. Over its last ``approach_knots`` it comes straight down: its
         horizontal position is its landing point's. Its clearance counts from lift-off: at touch-down it keeps
         ``landing_clearance_m`` from everything but its bar, and ``swing_clearance_m`` from everything
-        while it is ``swing_clearance_knots`` from both ends of its flight.
+        while it is ``swing_clearance_knots`` from both ends of its flight. The stance feet, and the swing foot
+        through the support phase, roll across their bars by at most ``max_stance_roll_m`` (0: free).
         """
         p = self.params
         lift_off = p.support_knots
@@ -347,6 +378,11 @@ class TransitionProblem:
                     upper = np.zeros(size)
                 else:
                     lower[:] = -np.inf
+            elif kind == "roll":
+                limit = p.max_stance_roll_m if p.max_stance_roll_m > 0.0 else np.inf
+                lower[:], upper[:] = -limit, limit
+                if knot > lift_off:
+                    lower[-1], upper[-1] = -np.inf, np.inf  # the swing foot is off its bar
             elif kind == "approach":
                 if self.N - p.approach_knots <= knot < self.N:  # the landing row holds at N itself
                     upper = np.zeros(size)
@@ -375,9 +411,11 @@ class TransitionProblem:
 
     def parameter_vector(self, xdes: np.ndarray, planes: np.ndarray, stance_legs: list[int], swing_leg: int,
                          stance_targets: np.ndarray, landing_start: np.ndarray, landing_end: np.ndarray,
-                         lift_off: np.ndarray, weights: tuple[np.ndarray, np.ndarray, np.ndarray]) -> np.ndarray:
+                         lift_off: np.ndarray, weights: tuple[np.ndarray, np.ndarray, np.ndarray],
+                         rest_rotations: np.ndarray, roll_axes: np.ndarray) -> np.ndarray:
         """The NLP's numeric parameters; ``planes`` is (N+1, M, 4), targets (3, 3) and the swing
-        foot's ``lift_off`` point foot-frame, m."""
+        foot's ``lift_off`` point foot-frame, m; ``rest_rotations`` (4, 3, 3) each foot's rotation at the first
+        knot and ``roll_axes`` (4, 3) the unit axis of the bar it stands on, leg order."""
         S = np.zeros((3, N_LEGS))
         S[np.arange(3), stance_legs] = 1.0
         s = np.zeros(N_LEGS)
@@ -385,5 +423,7 @@ class TransitionProblem:
         Q, R, Qf = weights
         # casadi reshapes column-major: S[:, l] is leg l; knot k's columns are xdes[k], planes[k].
         gp = np.concatenate([Q, R, Qf, S.ravel(order="F"), s, np.asarray(stance_targets, dtype=float).ravel(),
-                             landing_start, landing_end, lift_off])
+                             landing_start, landing_end, lift_off,
+                             np.concatenate([np.asarray(r, dtype=float).ravel(order="F") for r in rest_rotations]),
+                             np.asarray(roll_axes, dtype=float).ravel()])
         return np.concatenate([np.asarray(xdes, dtype=float).ravel(), np.asarray(planes, dtype=float).ravel(), gp])

@@ -1,0 +1,30 @@
+"""How far a rigid ball foot rolls across the bar it stands on (DESIGN section 9, ball foot on a round bar).
+
+A foot sphere of radius r fixed to its calf turns with the calf. Rolling without slip on a bar, its
+centre moves r times the turn about the bar's axis across the bar; a turn about any other axis moves it
+along the bar or spins it in place, which keeps it on the crest. The TO bounds this roll per transition
+(TOParameters.max_stance_roll_m); the checkers measure it here with pinocchio.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from rebar_planner.core.grid import RebarGrid
+from rebar_planner.core.robot import RobotModel
+
+
+def across_bar_roll_m(rotations: np.ndarray, bar_axis: np.ndarray, foot_radius_m: float) -> np.ndarray:
+    """(K,) signed roll (m) of a foot sphere's centre across a bar of unit ``bar_axis``, from the first of the
+    foot's world rotations ``rotations`` (K, 3, 3)."""
+    axis = np.asarray(bar_axis, dtype=float) / np.linalg.norm(bar_axis)
+    first = rotations[0]
+    return np.array([foot_radius_m * float(axis @ pin.log3(rotation @ first.T)) for rotation in rotations])
+
+
+def stance_roll_m(robot: RobotModel, grid: RebarGrid, configurations: np.ndarray, leg: int,
+                  bar_id: int) -> np.ndarray:
+    """(K,) roll (m) across bar ``bar_id`` of foot ``leg`` (leg order) over pinocchio configurations (K, nq)."""
+    rotations = np.array([robot.foot_rotations(q)[leg] for q in configurations])
+    return across_bar_roll_m(rotations, grid.bar(bar_id).direction, robot.config.foot_radius_m)
