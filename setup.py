@@ -34,6 +34,7 @@ setup(
         (f"share/{PACKAGE}/config/grids", config_files("config/grids/*.yaml")),
         (f"share/{PACKAGE}/config/robot", config_files("config/robot/*.yaml")),
         (f"share/{PACKAGE}/config/params", config_files("config/params/*.yaml")),
+        (f"share/{PACKAGE}/config/profiles/realistic", config_files("config/profiles/realistic/*.yaml")),
     ],
     install_requires=["setuptools"],
     zip_safe=False,

@@ -38,6 +38,13 @@ class ParamsFileError(ValueError):
     """A parameters directory that does not exist, or a file in it that is not a ``ros__parameters`` YAML file."""
 
 
+def params_dir_of(name_or_path: str | Path) -> Path:
+    """A parameters directory, or the name of a profile under ``config/profiles/`` (``realistic``)."""
+    path = Path(name_or_path)
+    profile = config_path("profiles", str(name_or_path))
+    return profile if not path.exists() and profile.is_dir() else path
+
+
 def node_params_file(executable: str, params_dir: Path | None = None) -> Path | None:
     """The parameter file a node is started with: ``params_dir/<executable>.yaml`` when that directory holds one
     (checked, so that a broken override fails before anything starts), else the installed

@@ -176,3 +176,31 @@ def test_sim_node_declares_every_sim_yaml_entry_with_its_value(ros_domain):
     assert {k: v for k, v in declared.items() if k not in overridden} == {
         k: v for k, v in in_file.items() if k not in overridden}
     assert params == SimParameters(payload_position_m=(0.1, 0.0, -0.02), latency_s=0.004)
+
+
+def _parameter_names(path: Path) -> set[str]:
+    """Dotted names of every parameter in a ``/**: ros__parameters:`` file (``wbc.rolling_contact``)."""
+    def walk(mapping: dict, prefix: str) -> set[str]:
+        names = set()
+        for key, value in mapping.items():
+            names |= walk(value, f"{prefix}{key}.") if isinstance(value, dict) else {prefix + key}
+        return names
+
+    return walk(yaml.safe_load(path.read_text())["/**"]["ros__parameters"], "")
+
+
+@pytest.mark.parametrize("profile", sorted(p.name for p in (REPO / "config" / "profiles").iterdir() if p.is_dir()))
+def test_a_profile_names_only_parameters_its_nodes_have(profile):
+    """A profile file overrides some of its node's parameters (the rest keep their defaults): a typo would be
+    ignored by the node, so every name must be one the installed file lists."""
+    from rebar_planner.paths import params_dir_of
+
+    directory = params_dir_of(profile)
+    assert directory == config_path("profiles", profile) and directory.is_dir()
+    files = check_params_dir(directory)
+    assert files
+    for path in files:
+        installed = config_path("params", path.name)
+        assert installed.is_file(), f"{path.name}: no node has this parameter file"
+        unknown = _parameter_names(path) - _parameter_names(installed)
+        assert not unknown, f"{profile}/{path.name} names parameters its node does not have: {sorted(unknown)}"

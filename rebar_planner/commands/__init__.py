@@ -14,15 +14,17 @@ def add_params_option(parser: argparse.ArgumentParser) -> None:
     """``--params DIR``: the nodes a command starts read ``DIR/<executable>.yaml`` where there is one."""
     parser.add_argument("--params", type=Path, default=None, metavar="DIR", dest="params_dir",
                         help="directory of <executable>.yaml parameter files used in place of the installed "
-                             "config/params ones (a node without one there keeps the installed file)")
+                             "config/params ones (a node without one there keeps the installed file), or the name "
+                             "of a profile in config/profiles (realistic)")
 
 
 def checked_params_dir(params_dir: Path | None) -> Path | None:
     """``--params DIR`` checked before anything starts (every *.yaml a ros__parameters file), else CommandError."""
-    from rebar_planner.paths import ParamsFileError, check_params_dir
+    from rebar_planner.paths import ParamsFileError, check_params_dir, params_dir_of
 
     if params_dir is None:
         return None
+    params_dir = params_dir_of(params_dir)
     try:
         check_params_dir(params_dir)
     except ParamsFileError as exc:
