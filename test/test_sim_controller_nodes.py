@@ -280,8 +280,12 @@ def test_reset_puts_the_robot_at_the_reset_configuration_parameter(nodes):
     assert set_reset(q)
     response = h.call(Trigger, "/sim/reset", Trigger.Request())
     assert response.success and "reset_configuration" in response.message
+    # Both resets restart at t = 0 and the topics arrive independently: a joint state of the first reset can
+    # still come in after the second's odometry, so wait for each topic to show the second reset's robot.
     h.spin_until(lambda: joints.msg is not None and odom.msg is not None and _t(odom.msg.header.stamp) == 0.0
-                 and abs(odom.msg.pose.pose.position.x - q[0]) < 1e-9, 10.0, "the state after the reset")
+                 and abs(odom.msg.pose.pose.position.x - q[0]) < 1e-9
+                 and np.allclose(_robot_state(robot, joints.msg, odom.msg), q, atol=1e-9), 10.0,
+                 "the state after the reset at the reset configuration")
     np.testing.assert_allclose(_robot_state(robot, joints.msg, odom.msg), q, atol=1e-9)
     assert set_reset(q[:7])  # a configuration of the wrong size is refused at the reset, with the reason
     response = h.call(Trigger, "/sim/reset", Trigger.Request())
@@ -289,3 +293,26 @@ def test_reset_puts_the_robot_at_the_reset_configuration_parameter(nodes):
     assert set_reset([])  # empty: back to the stance at the grid's start
     response = h.call(Trigger, "/sim/reset", Trigger.Request())
     assert response.success and "grid start" in response.message
+
+
+@pytest.mark.slow
+def test_an_execution_after_a_longer_one_and_a_sim_reset_still_gets_feedback(nodes):
+    """Feedback restarts with each goal: a reset restarts the sim clock below the previous goal's last stamp."""
+    from rebar_planner import execution as ex
+    from rebar_planner.core.control.reference import bar_stance_footholds, stance_configuration
+    from rebar_planner.core.grid import load_grid
+
+    h = nodes
+    _start_all(h, lockstep=True)
+    robot, grid = RobotModel.from_yaml(), load_grid(REPO / "config" / "grids" / "case1.yaml")
+    start = grid.start
+    q = stance_configuration(robot, grid, bar_stance_footholds(robot, grid, start.x, start.y, start.yaw), start.yaw)
+    p = ex.ExecutionParameters(first_knot_hold_s=0.1, last_knot_hold_s=0.1)
+    results = []
+    for settle_s in (1.5, 0.5):  # the second goal ends (sim time) before the first one's last feedback
+        hold = stand_reference_from_state(robot, q[:3], start.yaw, robot.foot_positions(q),
+                                          CrawlParameters(stand_up_s=0.1, settle_s=settle_s))
+        results.append(ex.execute_trajectory(h, hold, grid, robot, p))
+    for result in results:
+        assert result.success, result.message
+        assert result.feedback and min(t for t, _ in result.feedback) < 0.1, result.feedback[:3]
