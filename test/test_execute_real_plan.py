@@ -13,15 +13,19 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from rebar_planner.core.control.controller import LocomotionController
 from rebar_planner.core.control.friction import friction_demand
 from rebar_planner.core.control.reference import Reference
 from rebar_planner.core.plan_check import check_plan, read_plan
+from rebar_planner.core.rolling import stance_roll_m
 from rebar_planner.core.search import load_search_parameters
+from rebar_planner.core.to.check import CheckTolerances
 from rebar_planner.core.to.parameters import TOParameters
-from test.support.lockstep_plan import run_plan_in_process
+from rebar_planner.paths import config_path
+from test.support.lockstep_plan import Profile, run_plan_in_process
 
 PLANS = Path(__file__).resolve().parent / "data" / "plans"
 HOLD_S = 0.5
@@ -79,3 +83,53 @@ def test_execute_widens_the_friction_cones_to_the_reference_and_stand_restores_t
     still[..., :2] = 0.0  # a reference asking for no friction keeps the controller's own margin
     controller.execute(Reference(type(plan)(**{**plan.__dict__, "contact_forces": still}), robot), 0.0)
     assert controller.wbc.friction == base and controller.mpc.friction == controller.mpc.p.friction
+
+
+# ------------------------------------------------------------------ rolling ball feet (issue #14)
+
+ROLL_PLANS = ("case1_seed0_roll5mm", "case1_seed3_roll5mm")  # accumulated_plan --to max_stance_roll_m=0.005
+ROLL_BOUND_M = 0.005
+
+
+def _largest_roll_per_transition(robot, grid, written) -> float:
+    """The largest roll (m) of a stance foot across its bar within a transition, from the transition's first
+    knot (core/rolling.py: what TOParameters.max_stance_roll_m bounds); bars from plan.json's modes."""
+    plan = written.trajectory
+    qs = np.hstack([plan.base_pose, plan.joint_positions])
+    starts = list(plan.segment_starts)
+    legs = list(robot.legs)
+    largest = 0.0
+    for mode, start, end in zip(written.modes, starts, [*starts[1:], plan.knots - 1], strict=False):
+        for leg, bar_id in mode.family.stance:
+            rolled = stance_roll_m(robot, grid, qs[start:end + 1], legs.index(leg), bar_id)
+            largest = max(largest, float(np.abs(rolled).max()))
+    return largest
+
+
+@pytest.mark.parametrize("name", ROLL_PLANS)
+def test_roll_bounded_plans_are_checked_and_roll_their_feet_far_less(robot, case1_grid, name):
+    written = read_plan(PLANS / name)
+    report = check_plan(written, case1_grid, robot, TOParameters().friction_coefficient,
+                        load_search_parameters().mode_graph.footfall_sequence)
+    assert report.ok, report.failures
+    tol = CheckTolerances()  # the TO bounds a small-angle form that reads low where the calf turns far
+    assert _largest_roll_per_transition(robot, case1_grid, written) <= ROLL_BOUND_M * (1.0 + tol.roll_relative)
+    free = read_plan(PLANS / "case1_seed0")  # planned without the bound: 16 mm in a transition
+    assert _largest_roll_per_transition(robot, case1_grid, free) > 2.5 * ROLL_BOUND_M
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ROLL_PLANS)
+def test_roll_bounded_plans_walk_on_the_realistic_profile(robot, case1_grid, name):
+    """Rigid ball feet that roll, sensor noise, 3 ms latency, the rolling-contact controller
+    (config/profiles/realistic): no fall, every landing within 5 mm of its bar axis, base RMS below 2 cm."""
+    plan = read_plan(PLANS / name).trajectory
+    profile = Profile.from_dir(config_path("profiles", "realistic"))
+    assert profile.sim.foot_joint == "fixed" and profile.sim.latency_s > 0.0 and profile.wbc.rolling_contact
+    record, _, report = run_plan_in_process(robot, case1_grid, plan, HOLD_S, settle_s=0.3, profile=profile)
+    _no_fall(record, plan)
+    assert set(record["mode"]) == {"tracking"}
+    assert len(report.landings) == len(plan.segment_starts)
+    for landing in report.landings:
+        assert landing.lateral_error_m < MAX_LANDING_LATERAL_M, landing
+    assert report.base_position_rms_m < MAX_BASE_RMS_M, report

@@ -293,7 +293,8 @@ def test_a_roll_bound_keeps_every_standing_ball_foot_on_its_crest(robot, grid, c
                                   result.landing_coparameter, bounded.params.friction_coefficient,
                                   max_stance_roll_m=bound_m)
         assert report.ok, report.failures
-        assert report.stance_roll_m <= bound_m + CheckTolerances().roll_m
+        tol = CheckTolerances()
+        assert report.stance_roll_m <= bound_m * (1.0 + tol.roll_relative) + tol.roll_m
         modes = with_landing(modes, i, modes[i].family.swing_leg, result.landing_coparameter)
         state = result.final_state
     tampered = check_transition(robot, grid, *chained[0][:2], chained[0][2].trajectory,

@@ -117,7 +117,8 @@ def _plan_summary(response, grid) -> dict:
                                "message": response.message}
     if response.success:
         trajectory = trajectory_from_msg(response.trajectory)
-        summary.update(modes=len(response.plan.modes), transitions=max(len(response.plan.modes) - 1, 0), cost=float(response.plan.cost),
+        modes = len(response.plan.modes)
+        summary.update(modes=modes, transitions=max(modes - 1, 0), cost=float(response.plan.cost),
                        search_time_s=float(response.plan.search_time), knots=trajectory.knots,
                        duration_s=trajectory.duration_s, used_torso_path=bool(response.plan.used_torso_path),
                        footholds=[{"mode": i, "leg": f.leg, "bar_id": int(f.bar_id),

@@ -29,7 +29,10 @@ class CheckTolerances:
     force_n: float = 1e-4
     dynamics: float = 1e-4  # N s for momentum, m and rad for the pose, per step
     clearance_m: float = 1e-5  # a foot resting on a bar touches it: allow round-off
-    roll_m: float = 1e-4  # the TO bounds the roll's small-angle form, this checker the exact angle
+    roll_m: float = 1e-4
+    # The TO bounds a small-angle form of the roll; this checker measures the rolled distance along the path,
+    # which reads up to ~15 % higher where the calf also turns far about other axes (core/rolling.py).
+    roll_relative: float = 0.2
 
 
 @dataclass
@@ -116,7 +119,7 @@ def check_transition(robot: RobotModel, grid: RebarGrid, source: Mode, destinati
         standing = qs if leg != swing else qs[:support + 1]
         report.stance_roll_m = max(report.stance_roll_m,
                                    float(np.abs(stance_roll_m(robot, grid, standing, leg, bar_id)).max()))
-    if max_stance_roll_m > 0.0 and report.stance_roll_m > max_stance_roll_m + tol.roll_m:
+    if max_stance_roll_m > 0.0 and report.stance_roll_m > max_stance_roll_m * (1.0 + tol.roll_relative) + tol.roll_m:
         report.failures.append(f"a standing foot rolls {report.stance_roll_m:.2e} m across its bar (bound "
                                f"{max_stance_roll_m:.2e} m)")
     if report.foothold_error_m > tol.foothold_m:
