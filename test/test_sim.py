@@ -278,3 +278,101 @@ def test_mass_mismatch_scales_the_trunk_and_adds_the_payload_in_the_trunk_frame(
     expected = (robot.mass_kg * robot.com(q) + 2.0 * payload_world) / (robot.mass_kg + 2.0)
     np.testing.assert_allclose(_model_com(only_payload), expected, atol=1e-9)
     assert np.linalg.norm(_model_com(only_payload) - _model_com(nominal)) > 0.01
+
+
+def _foot_contacts_of(sim: RebarSim, geom: int) -> list:
+    """The MuJoCo contacts of one foot geom now (with their mixed friction, solref, solimp)."""
+    return [sim.data.contact[i] for i in range(sim.data.ncon) if geom in (sim.data.contact[i].geom1,
+                                                                          sim.data.contact[i].geom2)]
+
+
+def test_slip_scales_one_foot_sliding_friction_for_its_duration_then_restores_it(robot, grid):
+    """The contact of the slipping foot gets its sliding friction times the scale, nothing else changes (MuJoCo
+    would otherwise take the bar's larger friction), the other feet keep theirs, and the foot's own parameters
+    come back after the duration and on a reset."""
+    sim = RebarSim(robot, grid)
+    standing = robot.nominal_configuration(0.3, 0.75, 0.0, 0.0127 + 0.5 * grid.bar_diameter_m)
+    sim.reset(standing)
+    sim.set_command(_hold(robot, robot.nominal_joints))
+    sim.advance(0.1)
+    leg, other = 1, 2
+    geom, other_geom = sim.index.foot_geoms[leg], sim.index.foot_geoms[other]
+    own = {name: getattr(sim.model, name)[geom].copy() for name in ("geom_friction", "geom_priority",
+                                                                   "geom_solref", "geom_solimp", "geom_condim")}
+    before = _foot_contacts_of(sim, geom)[0]
+    friction, solref, solimp = before.friction.copy(), before.solref.copy(), before.solimp.copy()
+    other_friction = _foot_contacts_of(sim, other_geom)[0].friction.copy()
+    sim.slip(leg, 0.01, 0.05)
+    assert sim.slipping_legs() == [leg]
+    sim.advance()
+    during = _foot_contacts_of(sim, geom)[0]
+    np.testing.assert_allclose(during.friction, [0.05 * friction[0], 0.05 * friction[1], *friction[2:]])
+    np.testing.assert_array_equal(during.solref, solref)
+    np.testing.assert_array_equal(during.solimp, solimp)
+    np.testing.assert_array_equal(_foot_contacts_of(sim, other_geom)[0].friction, other_friction)
+    sim.advance(0.01)
+    assert sim.slipping_legs() == []
+    for name, value in own.items():
+        np.testing.assert_array_equal(getattr(sim.model, name)[geom], value, err_msg=name)
+    np.testing.assert_array_equal(_foot_contacts_of(sim, geom)[0].friction, friction)
+    sim.slip(leg, 5.0, 0.0)
+    sim.slip(leg, 5.0, 0.5)  # replaces the running slip: scaled from the foot's own, not from the slipped one
+    assert sim.model.geom_friction[geom][0] == pytest.approx(0.5 * max(own["geom_friction"][0],
+                                                                       sim.model.geom_friction[0][0]))
+    sim.reset(standing)
+    assert sim.slipping_legs() == []
+    for name, value in own.items():
+        np.testing.assert_array_equal(getattr(sim.model, name)[geom], value, err_msg=name)
+
+
+def test_slip_lets_a_pushed_robot_slide(robot, grid):
+    """A robot standing on two bars, pushed along them (40 N for 0.3 s): its feet hold at full friction and
+    slide while every foot slips."""
+    from rebar_planner.core.control.reference import bar_stance_footholds, stance_configuration
+
+    start = grid.start
+    q = stance_configuration(robot, grid, bar_stance_footholds(robot, grid, start.x, start.y, start.yaw), start.yaw)
+    moved = {}
+    for name, scale in (("held", None), ("slipping", 0.0)):
+        sim = RebarSim(robot, grid)
+        sim.reset(q)
+        sim.set_command(_hold(robot, q[7:]))
+        sim.advance(0.2)
+        feet = robot.foot_positions(sim.configuration()[0])
+        if scale is not None:
+            for leg in range(len(robot.legs)):
+                sim.slip(leg, 0.3, scale)
+        sim.push(np.array([40.0, 0.0, 0.0]), 0.3)
+        sim.advance(0.3)
+        moved[name] = np.linalg.norm(robot.foot_positions(sim.configuration()[0]) - feet, axis=1).min()
+    assert moved["slipping"] > 0.01 and moved["held"] < 0.005, moved
+
+
+@pytest.mark.parametrize(("leg", "duration_s", "scale", "message"), [
+    (4, 0.1, 0.5, "leg must be an integer index in [0, 4)"),
+    (-1, 0.1, 0.5, "leg must be an integer index"),
+    (1.0, 0.1, 0.5, "leg must be an integer index"),
+    (True, 0.1, 0.5, "leg must be an integer index"),
+    (0, 0.0, 0.5, "duration_s must be a finite number > 0, got 0.0"),
+    (0, float("nan"), 0.5, "duration_s must be a finite number > 0"),
+    (0, 0.1, 1.5, "friction_scale must be in [0, 1], got 1.5"),
+    (0, 0.1, -0.1, "friction_scale must be in [0, 1]"),
+])
+def test_bad_slips_are_rejected_and_change_nothing(robot, grid, leg, duration_s, scale, message):
+    sim = RebarSim(robot, grid)
+    friction = sim.model.geom_friction.copy()
+    with pytest.raises(ValueError, match=re.escape(f"slip: {message}")):
+        sim.slip(leg, duration_s, scale)
+    np.testing.assert_array_equal(sim.model.geom_friction, friction)
+    assert sim.slipping_legs() == []
+
+
+def test_slip_message_needs_three_values_and_a_whole_leg_index():
+    from rebar_planner.nodes.conversions import MessageError
+    from rebar_planner.nodes.sim import slip_from_msg
+
+    assert slip_from_msg([2.0, 0.2, 0.05]) == (2, 0.2, 0.05)
+    with pytest.raises(MessageError, match=re.escape("slip needs [leg_index, duration_s, friction_scale], got [1.0]")):
+        slip_from_msg([1.0])
+    with pytest.raises(MessageError, match=re.escape("leg_index must be a whole number, got 1.5")):
+        slip_from_msg([1.5, 0.2, 0.05])

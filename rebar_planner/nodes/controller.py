@@ -246,7 +246,8 @@ class ControllerNode(Node):
             goal_handle.abort()
             return ExecuteTrajectory.Result(success=False, code=StopCode.INVALID_TRAJECTORY,
                                             message=f"bad trajectory: {exc}")
-        self._goal_handle, self._errors = goal_handle, []
+        # Each goal's feedback starts afresh: after a sim reset the clock restarts below the last goal's stamps.
+        self._goal_handle, self._errors, self._last_feedback_s = goal_handle, [], -np.inf
         self._goal_done = Future()
         self.controller.execute(reference, self._last_stamp)
         self.controller.restart_watchdog(self.now_s())

@@ -12,8 +12,11 @@ configuration of parameter ``reset_configuration`` (pinocchio q: base x y z, qua
 joints), so that a planned trajectory starts where it was planned; while that parameter is unset
 or empty, the nominal stance at the grid's start with each foot snapped to the nearest bar point
 clear of obstacles) and
-``~/mute_sensors`` (std_srvs/SetBool: stop publishing state, for watchdog tests). Topic
-``~/push`` (std_msgs/Float64MultiArray ``[fx, fy, fz, duration_s]``, N and s, world frame).
+``~/mute_sensors`` (std_srvs/SetBool: stop publishing state, for watchdog tests). Topics
+``~/push`` (std_msgs/Float64MultiArray ``[fx, fy, fz, duration_s]``, N and s, world frame: a force on
+the base) and ``~/slip`` (std_msgs/Float64MultiArray ``[leg_index, duration_s, friction_scale]``: the
+sliding friction of that foot, robot leg order, times ``friction_scale`` in [0, 1] for ``duration_s``
+from now, then restored; a reset restores it too). A malformed push or slip is logged and ignored.
 """
 
 from __future__ import annotations
@@ -113,6 +116,16 @@ def command_from_msg(msg: JointCommandMsg, joint_names: list[str]) -> JointComma
                         effort=field("effort", True), kp=field("kp", True), kd=field("kd", True))
 
 
+def slip_from_msg(values: list[float] | np.ndarray) -> tuple[int, float, float]:
+    """``(leg, duration_s, friction_scale)`` of a ``~/slip`` message's data; RebarSim.slip checks the ranges."""
+    data = np.asarray(values, dtype=float)
+    if data.shape != (3,):
+        raise MessageError(f"slip needs [leg_index, duration_s, friction_scale], got {data.tolist()}")
+    if not (np.isfinite(data[0]) and float(data[0]).is_integer()):
+        raise MessageError(f"slip: leg_index must be a whole number, got {data[0]}")
+    return int(data[0]), float(data[1]), float(data[2])
+
+
 class SimNode(Node):
     """Owns a RebarSim and turns it into ROS topics and services."""
 
@@ -139,6 +152,7 @@ class SimNode(Node):
         self.create_subscription(RebarGridMsg, "/rebar_grid", self._on_grid, LATCHED)
         self.create_subscription(JointCommandMsg, "/joint_command", self._on_command, RELIABLE)
         self.create_subscription(Float64MultiArray, "~/push", self._on_push, RELIABLE)
+        self.create_subscription(Float64MultiArray, "~/slip", self._on_slip, RELIABLE)
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.create_service(SetBool, "~/mute_sensors", self._on_mute)
         if self.lockstep:
@@ -245,6 +259,20 @@ class SimNode(Node):
             self.get_logger().warning(str(exc))
             return
         self.get_logger().info(f"push {values[:3].tolist()} N for {values[3]} s at t = {self.sim.time_s:.3f} s")
+
+    def _on_slip(self, msg: Float64MultiArray) -> None:
+        """Start the slip the message asks for; a malformed one is logged and ignored."""
+        if self.sim is None:
+            self.get_logger().warning(f"slip before a world was built (no grid yet), ignored: {list(msg.data)}")
+            return
+        try:
+            leg, duration_s, friction_scale = slip_from_msg(msg.data)
+            self.sim.slip(leg, duration_s, friction_scale)
+        except (MessageError, ValueError) as exc:
+            self.get_logger().warning(f"rejected slip: {exc}")
+            return
+        self.get_logger().info(f"slip: {self.robot.legs[leg]} foot friction x {friction_scale} for {duration_s} s "
+                               f"at t = {self.sim.time_s:.3f} s")
 
 
 def main(args: list[str] | None = None) -> None:

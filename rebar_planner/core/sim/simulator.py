@@ -6,6 +6,8 @@ A command takes effect ``latency_s`` of sim time after it was set (the robot's c
 state transport delay as one round-trip figure); until then the previous one is held.
 Sensors: joint encoders, an IMU at the base (orientation, angular velocity, linear
 acceleration) and a motion-capture base pose and twist, each with optional seeded noise.
+Disturbances: a push (an external force on the base for a while) and a slip (one foot's sliding
+friction scaled for a while; ``RebarSim.slip`` says how it gets past MuJoCo's friction mixing).
 Configurations use pinocchio's convention (quaternion x y z w, base twist in the base frame).
 """
 
@@ -13,6 +15,7 @@ from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass
+from numbers import Integral
 
 import mujoco
 import numpy as np
@@ -22,6 +25,8 @@ from rebar_planner.core.grid import RebarGrid
 from rebar_planner.core.robot import RobotModel
 from rebar_planner.core.sim.parameters import SimParameters
 from rebar_planner.core.sim.world import build_world
+
+_TIME_SLACK_S = 1e-12  # a disturbance that ends at t is over at a step starting within this of t (float sums)
 
 
 @dataclass
@@ -62,6 +67,31 @@ class SensorReading:
     base_angular_velocity: np.ndarray  # rad/s, base frame (motion capture)
 
 
+@dataclass(frozen=True)
+class _GeomContact:
+    """A geom's own contact parameters, kept to be restored after a slip."""
+
+    friction: np.ndarray  # (3,) sliding, torsional (m), rolling (m)
+    priority: int
+    condim: int
+    solref: np.ndarray
+    solimp: np.ndarray
+
+    @classmethod
+    def of(cls, model: mujoco.MjModel, geom: int) -> _GeomContact:
+        """The contact parameters of ``geom`` in ``model`` now."""
+        return cls(model.geom_friction[geom].copy(), int(model.geom_priority[geom]), int(model.geom_condim[geom]),
+                   model.geom_solref[geom].copy(), model.geom_solimp[geom].copy())
+
+    def apply(self, model: mujoco.MjModel, geom: int) -> None:
+        """Give ``geom`` these contact parameters."""
+        model.geom_friction[geom] = self.friction
+        model.geom_priority[geom] = self.priority
+        model.geom_condim[geom] = self.condim
+        model.geom_solref[geom] = self.solref
+        model.geom_solimp[geom] = self.solimp
+
+
 class RebarSim:
     """MuJoCo world of one robot on one grid; advance it with commands, read its sensors."""
 
@@ -77,6 +107,7 @@ class RebarSim:
         self._applied = np.zeros(robot.nj)
         self._push_force = np.zeros(3)
         self._push_until_s = -np.inf
+        self._slips: dict[int, tuple[float, _GeomContact]] = {}  # leg -> (sim time it ends s, the foot's own)
         self._sensor = {name: self.model.sensor(name) for name in ("imu_quat", "imu_gyro", "imu_accel")}
         self.reset(robot.nominal_configuration(grid.start.x, grid.start.y, grid.start.yaw))
 
@@ -103,6 +134,7 @@ class RebarSim:
         self.command = JointCommand.zero(self.robot.nj)
         self._pending.clear()
         self._push_until_s = -np.inf
+        self._end_slips(everything=True)
         mujoco.mj_forward(self.model, self.data)
 
     def set_command(self, command: JointCommand) -> None:
@@ -130,15 +162,87 @@ class RebarSim:
         self._push_force = force
         self._push_until_s = self.time_s + duration_s
 
+    def slip(self, leg: int, duration_s: float, friction_scale: float) -> None:
+        """Scale foot ``leg``'s sliding friction by ``friction_scale`` for ``duration_s`` from now, then restore it.
+
+        ``leg`` is an index in the robot's leg order; a reset restores the foot too, and a new slip of the same
+        foot replaces the running one. MuJoCo gives a contact of two geoms of equal priority the larger of their
+        frictions, so scaling the foot geom's own coefficient alone would change nothing: for the slip the foot
+        geom takes a priority above the world's, with the friction, condim, solref and solimp the mixed contact
+        had (MuJoCo's rules, against the world geoms, which share one set), its sliding coefficient scaled.
+        Nothing but that coefficient changes.
+        """
+        n_legs = len(self.index.foot_geoms)
+        if isinstance(leg, bool) or not isinstance(leg, Integral) or not 0 <= leg < n_legs:
+            raise ValueError(f"slip: leg must be an integer index in [0, {n_legs}) (legs {list(self.robot.legs)}), "
+                             f"got {leg!r}")
+        if not (np.isfinite(duration_s) and duration_s > 0.0):
+            raise ValueError(f"slip: duration_s must be a finite number > 0, got {duration_s}")
+        if not (np.isfinite(friction_scale) and 0.0 <= friction_scale <= 1.0):
+            raise ValueError(f"slip: friction_scale must be in [0, 1], got {friction_scale}")
+        leg = int(leg)
+        geom = int(self.index.foot_geoms[leg])
+        if leg in self._slips:
+            self._slips.pop(leg)[1].apply(self.model, geom)
+        own = _GeomContact.of(self.model, geom)
+        slipping = self._mixed_with_world(geom, own)
+        slipping.friction[0] *= friction_scale
+        slipping.apply(self.model, geom)
+        self._slips[leg] = (self.time_s + duration_s, own)
+
+    def _mixed_with_world(self, geom: int, foot: _GeomContact) -> _GeomContact:
+        """Contact parameters for foot geom ``geom`` that reproduce its mixed contact with a world geom.
+
+        MuJoCo mixes two geoms of equal priority (friction and condim: the larger; solref and solimp: weighted
+        by solmix); the result is returned as the foot's own, at a priority above the world's.
+        """
+        world = sorted(self.index.world_geoms)
+        m = self.model
+        shared = [m.geom_friction[world], m.geom_priority[world], m.geom_condim[world], m.geom_solref[world],
+                  m.geom_solimp[world], m.geom_solmix[world]]
+        if any(np.ptp(np.asarray(values, dtype=float), axis=0).max() > 0.0 for values in shared):
+            raise ValueError("slip: the world geoms differ in their contact parameters; one foot parameter set "
+                             "cannot reproduce each of its contacts")
+        w = world[0]
+        if m.geom_priority[w] != foot.priority:
+            raise ValueError(f"slip: the foot geom's priority {foot.priority} differs from the world's "
+                             f"{m.geom_priority[w]}; its contacts do not mix")
+        foot_mix, world_mix = float(m.geom_solmix[geom]), float(m.geom_solmix[w])
+        if foot_mix >= mujoco.mjMINVAL and world_mix >= mujoco.mjMINVAL:
+            mix = foot_mix / (foot_mix + world_mix)
+        elif foot_mix < mujoco.mjMINVAL and world_mix < mujoco.mjMINVAL:
+            mix = 0.5
+        else:
+            mix = 0.0 if foot_mix < mujoco.mjMINVAL else 1.0
+        if foot.solref[0] > 0.0 and m.geom_solref[w][0] > 0.0:
+            solref = mix * foot.solref + (1.0 - mix) * m.geom_solref[w]
+        else:
+            solref = np.minimum(foot.solref, m.geom_solref[w])
+        return _GeomContact(np.maximum(foot.friction, m.geom_friction[w]), int(m.geom_priority[w]) + 1,
+                            max(foot.condim, int(m.geom_condim[w])), solref,
+                            mix * foot.solimp + (1.0 - mix) * m.geom_solimp[w])
+
+    def _end_slips(self, everything: bool = False) -> None:
+        """Give every foot whose slip is over (or, with ``everything``, every foot) its own contact back."""
+        for leg, (until_s, own) in list(self._slips.items()):
+            if everything or self.time_s >= until_s - _TIME_SLACK_S:
+                own.apply(self.model, int(self.index.foot_geoms[leg]))
+                del self._slips[leg]
+
+    def slipping_legs(self) -> list[int]:
+        """Indices (robot leg order) of the feet slipping now."""
+        return sorted(self._slips)
+
     def step(self) -> None:
         """One physics step with the held command re-evaluated on the current joint state."""
         self._take_due_command()
+        self._end_slips()
         q = self.data.qpos[self.index.qpos_of_joint]
         dq = self.data.qvel[self.index.dof_of_joint]
         self._applied = self.command.torques(q, dq, self.robot.effort_limits)
         self.data.ctrl[self.index.actuator_of_joint] = self._applied
         self.data.xfrc_applied[self.index.root_body, :] = 0.0
-        if self.time_s < self._push_until_s - 1e-12:
+        if self.time_s < self._push_until_s - _TIME_SLACK_S:
             self.data.xfrc_applied[self.index.root_body, 0:3] = self._push_force
         mujoco.mj_step(self.model, self.data)
 
