@@ -48,6 +48,7 @@ from rebar_planner.core.control.reference import held_end, held_start
 from rebar_planner.core.grid import RebarGrid, load_grid
 from rebar_planner.core.plan_check import PLAN_FILE, TRAJECTORY_FILE, read_plan
 from rebar_planner.core.robot import RobotModel
+from rebar_planner.core.to.symbolic import euler_zyx_from_quaternion
 from rebar_planner.core.trajectory import WholeBodyTrajectory
 from rebar_planner.harness import Harness, HarnessError
 from rebar_planner.paths import config_path, grid_path, node_params_file
@@ -223,12 +224,6 @@ def middle_swing(trajectory: WholeBodyTrajectory) -> tuple[int, float, float]:
     return min(swings, key=lambda s: abs(0.5 * (s[1] + s[2]) - middle))
 
 
-def _yaw(quat_xyzw: np.ndarray) -> float:
-    """Yaw (rad) of a quaternion x y z w."""
-    x, y, z, w = quat_xyzw
-    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-
-
 def _knot(trajectory: WholeBodyTrajectory, time_s: float) -> int:
     """The knot nearest plan time ``time_s``."""
     return int(np.argmin(np.abs(_plan_time_s(trajectory) - time_s)))
@@ -241,7 +236,7 @@ def push_disturbance(trajectory: WholeBodyTrajectory, force_n: float) -> tuple[l
     if start_s < lift_s or start_s + PUSH_DURATION_S > land_s:
         raise ValueError(f"the middle swing ({lift_s:.2f}-{land_s:.2f} s) is shorter than the push")
     k = _knot(trajectory, lift_s)
-    yaw = _yaw(trajectory.base_pose[k, 3:7])
+    yaw = float(euler_zyx_from_quaternion(trajectory.base_pose[k, 3:7])[0])
     left = np.array([-math.sin(yaw), math.cos(yaw), 0.0])
     side = 1.0 if np.dot(trajectory.foot_positions[k, leg] - trajectory.base_pose[k, 0:3], left) >= 0.0 else -1.0
     force = side * force_n * left

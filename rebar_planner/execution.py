@@ -277,13 +277,8 @@ def measured_run(trajectory: WholeBodyTrajectory, robot: RobotModel, grid: Rebar
 
 
 def landing_bar(grid: RebarGrid, planned_foot: np.ndarray, foot_radius_m: float) -> int:
-    """The bar a planned foot centre rests on: the one whose axis lies bar radius + foot radius from it.
-
-    The bar nearest to the foot centre is not always it: where two layers cross, the foot resting on the lower
-    bar is closer to the upper bar's axis.
-    """
-    gaps = [abs(bar.distance_to(planned_foot) - 0.5 * bar.diameter_m - foot_radius_m) for bar in grid.bars]
-    return grid.bars[int(np.argmin(gaps))].id
+    """The bar a planned foot centre rests on (RebarGrid.bar_under)."""
+    return grid.bar_under(planned_foot, foot_radius_m)
 
 
 def _lateral_error_m(grid: RebarGrid, bar_id: int, foot: np.ndarray) -> float:

@@ -150,6 +150,13 @@ class RebarGrid:
     def has_bar(self, bar_id: int) -> bool:
         return bar_id in self._bars_by_id
 
+    def bar_under(self, foot_centre: np.ndarray, foot_radius_m: float) -> int:
+        """The bar a foot sphere centred at ``foot_centre`` rests on: the one whose axis lies bar radius + foot
+        radius from it. The bar nearest to the centre is not always it: where two layers cross, a foot resting
+        on the lower bar is closer to the upper bar's axis."""
+        gaps = [abs(bar.distance_to(foot_centre) - 0.5 * bar.diameter_m - foot_radius_m) for bar in self.bars]
+        return self.bars[int(np.argmin(gaps))].id
+
     def point_on_bar(self, bar_id: int, coparameter: float) -> np.ndarray:
         """Point on bar ``bar_id`` at coparameter chi (paper eq. 5), m."""
         if not 0.0 <= coparameter <= 1.0:

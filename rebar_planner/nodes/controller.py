@@ -16,7 +16,6 @@ state, an error, a stop), canceled or preempted.
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
 
 import numpy as np
 from nav_msgs.msg import Odometry
@@ -36,17 +35,13 @@ from rebar_planner.core.control.reference import Reference
 from rebar_planner.core.control.wbc import WbcParameters
 from rebar_planner.core.robot import RobotModel
 from rebar_planner.core.sim.simulator import JointCommand, SensorReading
-from rebar_planner.nodes.conversions import MessageError, trajectory_from_msg
+from rebar_planner.nodes.conversions import MessageError, ros_parameter_default, trajectory_from_msg
 from rebar_planner.nodes.qos import RELIABLE, SENSOR
 from rebar_planner.nodes.spin import run_node
 
 PARAMETER_GROUPS: dict[str, type] = {"": ControllerParameters, "mpc.": MpcParameters, "wbc.": WbcParameters,
                                      "estimator.": EstimatorParameters}
 FEEDBACK_PERIOD_S = 0.1
-
-
-def _ros_value(value: Any) -> Any:
-    return [float(x) for x in value] if isinstance(value, tuple) else value
 
 
 def stamp_seconds(stamp) -> float:
@@ -107,7 +102,7 @@ class ControllerNode(Node):
             for f in dataclasses.fields(cls):
                 if prefix == "wbc." and f.name == "control_period_s":
                     continue  # one WBC period: the controller's own
-                self.declare_parameter(prefix + f.name, _ros_value(getattr(defaults, f.name)))
+                self.declare_parameter(prefix + f.name, ros_parameter_default(getattr(defaults, f.name)))
                 value = self.get_parameter(prefix + f.name).value
                 values[f.name] = tuple(value) if isinstance(getattr(defaults, f.name), tuple) else value
             groups[prefix] = values

@@ -22,6 +22,12 @@ class MessageError(ValueError):
     """A message does not describe a valid core object; the text says which field."""
 
 
+def ros_parameter_default(value: object) -> object:
+    """A dataclass default as a ROS parameter value: a tuple (e.g. a position) becomes a list of floats, so
+    that it is a DOUBLE_ARRAY whatever its literal; the parameter dataclasses turn the list back into a tuple."""
+    return [float(x) for x in value] if isinstance(value, tuple) else value
+
+
 def point_msg(p: np.ndarray) -> Point:
     return Point(x=float(p[0]), y=float(p[1]), z=float(p[2]))
 

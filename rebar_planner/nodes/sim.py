@@ -22,7 +22,6 @@ from now, then restored; a reset restores it too). A malformed push or slip is l
 from __future__ import annotations
 
 import dataclasses
-from typing import Any
 
 import numpy as np
 from nav_msgs.msg import Odometry
@@ -38,17 +37,11 @@ from std_srvs.srv import SetBool, Trigger
 from rebar_planner.core.control.reference import bar_stance_footholds, stance_configuration
 from rebar_planner.core.robot import RobotModel
 from rebar_planner.core.sim import JointCommand, RebarSim, SensorReading, SimParameters
-from rebar_planner.nodes.conversions import MessageError, grid_from_msg
+from rebar_planner.nodes.conversions import MessageError, grid_from_msg, ros_parameter_default
 from rebar_planner.nodes.qos import LATCHED, RELIABLE, SENSOR
 from rebar_planner.nodes.spin import run_node
 
 REPUBLISH_PERIOD_S = 0.05  # lockstep: re-send the state this often (wall) while no command arrives
-
-
-def ros_parameter_default(value: Any) -> Any:
-    """A dataclass default as a ROS parameter value: a tuple (e.g. a position) becomes a list of floats, so
-    that it is a DOUBLE_ARRAY whatever its literal; SimParameters turns the list back into a tuple."""
-    return [float(x) for x in value] if isinstance(value, tuple) else value
 
 
 def stamp_msg(time_s: float):

@@ -60,12 +60,19 @@ def _limits_broken(height_drop_m: float, tilt_rad: float, position_error_m: floa
     return tuple(broken)
 
 
+def _deviations(offset: np.ndarray, z_axis: np.ndarray, reference_z_axis: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(height drop m, tilt rad, position error m) of (..., 3) offsets (reference minus base) and base z-axes."""
+    z_dot = np.einsum("...d,...d->...", z_axis, reference_z_axis)
+    return offset[..., 2], np.arccos(np.clip(z_dot, -1.0, 1.0)), np.linalg.norm(offset, axis=-1)
+
+
 def check_fall(base_position: np.ndarray, base_rotation: np.ndarray, reference_base_position: np.ndarray,
                reference_base_rotation: np.ndarray, limits: FallLimits) -> FallCheck:
     """The check of one base pose (position m, world-from-base rotation (3, 3)) against the reference's."""
     offset = np.asarray(reference_base_position, dtype=float) - np.asarray(base_position, dtype=float)
-    z_dot = float(np.dot(np.asarray(base_rotation)[:, 2], np.asarray(reference_base_rotation)[:, 2]))
-    drop, tilt, error = float(offset[2]), float(np.arccos(np.clip(z_dot, -1.0, 1.0))), float(np.linalg.norm(offset))
+    drop, tilt, error = (float(x) for x in _deviations(offset, np.asarray(base_rotation)[:, 2],
+                                                       np.asarray(reference_base_rotation)[:, 2]))
     return FallCheck(drop, tilt, error, _limits_broken(drop, tilt, error, limits))
 
 
@@ -95,10 +102,9 @@ def first_fall(time_s: np.ndarray, base_position: np.ndarray, base_quat: np.ndar
     reference's; rows whose reference is not finite are skipped. None: it never fell."""
     offset = np.asarray(reference_base_position, dtype=float) - np.asarray(base_position, dtype=float)
     valid = np.all(np.isfinite(offset), axis=1) & np.all(np.isfinite(reference_base_quat), axis=1)
-    drop = np.where(valid, offset[:, 2], 0.0)
-    error = np.where(valid, np.linalg.norm(np.where(valid[:, None], offset, 0.0), axis=1), 0.0)
-    z_dot = np.einsum("kd,kd->k", z_axes(base_quat), z_axes(np.where(valid[:, None], reference_base_quat, 1.0)))
-    tilt = np.where(valid, np.arccos(np.clip(z_dot, -1.0, 1.0)), 0.0)
+    drop, tilt, error = _deviations(np.where(valid[:, None], offset, 0.0), z_axes(base_quat),
+                                    z_axes(np.where(valid[:, None], reference_base_quat, 1.0)))
+    drop, tilt, error = (np.where(valid, x, 0.0) for x in (drop, tilt, error))
     fallen = (drop > limits.height_drop_m) | (tilt > limits.tilt_rad) | (error > limits.position_error_m)
     if not np.any(fallen):
         return None

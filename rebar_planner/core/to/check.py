@@ -113,8 +113,7 @@ def check_transition(robot: RobotModel, grid: RebarGrid, source: Mode, destinati
                                                         trajectory.joint_velocities[k], feet - contact_offset,
                                                         float(dt[k]), gravity_mps2))
     bars_under = dict(zip(stance, (bar for _, bar in source.family.stance), strict=True))
-    below_lift_off = lift_off - np.array([0.0, 0.0, radius + 0.5 * grid.bar_diameter_m])
-    bars_under[swing] = grid.nearest_bar_point(below_lift_off).bar_id
+    bars_under[swing] = grid.bar_under(lift_off, radius)
     for leg, bar_id in bars_under.items():
         standing = qs if leg != swing else qs[:support + 1]
         report.stance_roll_m = max(report.stance_roll_m,

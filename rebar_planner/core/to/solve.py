@@ -82,8 +82,7 @@ def standing_bar_axes(grid: RebarGrid, geometry, stance_ids: list[int], swing_id
     axes = np.zeros((4, 3))
     for leg, bar_id in zip(stance_ids, geometry.stance_bar_ids, strict=True):
         axes[leg] = grid.bar(bar_id).direction / np.linalg.norm(grid.bar(bar_id).direction)
-    below = np.asarray(lift_off, dtype=float) - np.array([0.0, 0.0, foot_radius_m + 0.5 * grid.bar_diameter_m])
-    bar = grid.bar(grid.nearest_bar_point(below).bar_id)
+    bar = grid.bar(grid.bar_under(lift_off, foot_radius_m))
     axes[swing_id] = bar.direction / np.linalg.norm(bar.direction)
     return axes
 
@@ -254,13 +253,14 @@ class TransitionSolver:
         swing_id = legs.index(geometry.swing_leg)
         path = desired.swing_path  # path[0]: the lift-off point, held through the support phase
         roll_axes = standing_bar_axes(grid, geometry, stance_ids, swing_id, path[0], robot.config.foot_radius_m)
+        rest_rotations = robot.foot_rotations(desired.initial_configuration)
         iterations, outcome = 0, None
         for _ in range(max(1, p.clearance_rounds)):
             planes = clearance_planes(path, radius, en_route, p.clearance_slots, p.clearance_activation_m)
             planes[-1] = clearance_planes(path[-1:], radius, bodies, p.clearance_slots, p.clearance_activation_m)[0]
             pv = problem.parameter_vector(xdes, planes, stance_ids, swing_id, geometry.stance_targets,
                                           geometry.landing_start, geometry.landing_end, path[0], self.weights,
-                                          robot.foot_rotations(desired.initial_configuration), roll_axes)
+                                          rest_rotations, roll_axes)
             outcome = self.solvers.solve(method, w0, pv, bounds, budget - iterations, previous=outcome)
             iterations += outcome.iterations
             if not outcome.converged or iterations >= budget:
