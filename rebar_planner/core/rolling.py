@@ -1,4 +1,4 @@
-"""How far a rigid ball foot rolls across the bar it stands on (DESIGN section 9, ball foot on a round bar).
+"""How far a rigid ball foot rolls across the bar it stands on, radius x its turn about the bar axis.
 
 A foot sphere of radius r fixed to its calf turns with the calf. Rolling without slip on a bar, its
 centre moves r times the turn about the bar's axis across the bar; a turn about any other axis moves it
