@@ -64,6 +64,7 @@ class ExecutionParameters:
     sim_time_factor_wall: float = 40.0  # wall seconds allowed per sim second before the run is given up
     min_run_timeout_wall_s: float = 60.0
     max_run_timeout_wall_s: float = math.inf  # a caller's own time budget
+    lockstep: bool = True  # False: the sim runs in real time at its real_time_factor parameter
 
     def wall_timeout_s(self, sim_duration_s: float) -> float:
         """Wall seconds to wait for ``sim_duration_s`` of simulated time."""
@@ -105,6 +106,15 @@ class ExecutionResult:
     measured: MeasuredRun | None = None
     wall_time_s: float = 0.0
     trajectory_duration_s: float = 0.0
+    real_time: bool = False  # the sim ran in real time (an overrun is then a missed tick)
+    loop: dict = field(default_factory=dict)  # the controller's ticks, skipped_ticks, overrun_ticks, ... (action)
+
+    @property
+    def missed_ticks(self) -> int | None:
+        """Control periods without a timely command: skipped ones, and in real time the overruns too."""
+        if not self.loop:
+            return None
+        return self.loop["skipped_ticks"] + (self.loop["overrun_ticks"] if self.real_time else 0)
 
     def to_dict(self) -> dict:
         return {
@@ -115,6 +125,7 @@ class ExecutionResult:
             "wall_time_s": self.wall_time_s,
             "trajectory_duration_s": self.trajectory_duration_s, "feedback_messages": len(self.feedback),
             "tracking": self.tracking.to_dict() if self.tracking is not None else None,
+            "real_time": self.real_time, "loop": self.loop, "missed_ticks": self.missed_ticks,
         }
 
 
@@ -170,7 +181,7 @@ def start_execution_nodes(harness: Harness, grid_file: Path | None = None,
         steps.append(("grid_map", lambda: start_node(harness, "grid_map", {"grid_file": str(grid_file)},
                                                      ready_service="/grid_map/load_grid",
                                                      timeout_s=p.start_timeout_wall_s, params_dir=params_dir)))
-    steps.append(("sim", lambda: start_node(harness, "sim", {"lockstep": True}, ready_service=SIM_RESET_SERVICE,
+    steps.append(("sim", lambda: start_node(harness, "sim", {"lockstep": p.lockstep}, ready_service=SIM_RESET_SERVICE,
                                             timeout_s=p.start_timeout_wall_s, params_dir=params_dir)))
     steps.append(("controller", lambda: start_node(harness, "controller", {"use_sim_time": True},
                                                    ready_service=STAND_SERVICE, timeout_s=p.start_timeout_wall_s,
@@ -421,7 +432,7 @@ def execute_trajectory(harness: Harness, trajectory: WholeBodyTrajectory, grid: 
     limits = fall_limits if fall_limits is not None else controller_fall_limits()
     wall_start = time.monotonic()
     duration = trajectory.duration_s
-    result = ExecutionResult(False, "not started", trajectory_duration_s=duration)
+    result = ExecutionResult(False, "not started", trajectory_duration_s=duration, real_time=not p.lockstep)
     log = _StateLog(harness)
     client = ActionClient(harness.node, ExecuteTrajectory, EXECUTE_ACTION)
     try:
@@ -475,6 +486,9 @@ def execute_trajectory(harness: Harness, trajectory: WholeBodyTrajectory, grid: 
             result.code, result.message, result.base_position_rms_m = StopCode.of(r.code), r.message, \
                 float(r.base_position_rms)
             result.success, result.fell = result.code == StopCode.SUCCEEDED, result.code == StopCode.FELL
+            result.loop = {"ticks": int(r.ticks), "skipped_ticks": int(r.skipped_ticks),
+                           "overrun_ticks": int(r.overrun_ticks), "tick_compute_p99_s": float(r.tick_compute_p99),
+                           "qp_failures": int(r.qp_failures)}
         _trigger(harness, STOP_SERVICE, p.service_timeout_wall_s)
         # The controller starts the reference at the last state it had: the newest stamp when a feedback
         # arrived, less its time_from_start, bounds that instant from above by at most a control period or two.

@@ -128,6 +128,7 @@ def _key_numbers(summary: dict) -> list[tuple[str, str]]:
         ("Fell", (_fmt(execution.get("fell")) + (f" (measured base {execution['measured_fall']})"
                                                  if execution.get("measured_fall") else ""))
          if execution else "n/a (not executed)"),
+        ("Control loop", _loop_line(execution) if execution else "n/a (not executed)"),
         ("Base position RMS (measured / controller)", f"{_fmt(tracking.get('base_position_rms_m'), 'mm', 1e3)} / "
                                                       f"{_fmt(execution.get('base_position_rms_m'), 'mm', 1e3)}"),
         ("Base position max error", _fmt(tracking.get("base_position_max_m"), "mm", 1e3)),
@@ -140,6 +141,17 @@ def _key_numbers(summary: dict) -> list[tuple[str, str]]:
         ("Node parameters", _params_line(summary)),
     ]
     return rows
+
+
+def _loop_line(execution: dict) -> str:
+    """Ticks, missed ticks and computation p99 of the controller during the run (lockstep or real time)."""
+    loop = execution.get("loop") or {}
+    if not loop:
+        return "n/a (no action result)"
+    mode = "real time" if execution.get("real_time") else "lockstep"
+    return (f"{mode}: {loop['ticks']} ticks, {execution.get('missed_ticks')} missed (skipped "
+            f"{loop['skipped_ticks']}, over the period {loop['overrun_ticks']}), computation p99 "
+            f"{_fmt(loop['tick_compute_p99_s'], 'ms', 1e3)}, WBC QP failures {loop['qp_failures']}")
 
 
 def _params_line(summary: dict) -> str:

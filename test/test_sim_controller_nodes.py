@@ -12,6 +12,7 @@ import pytest
 pytest.importorskip("rebar_msgs_py.action")
 
 from action_msgs.msg import GoalStatus
+from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 from rclpy.action import ActionClient
 from rebar_msgs_py.action import ExecuteTrajectory
@@ -121,6 +122,9 @@ def test_lockstep_stand_execute_and_stop(nodes):
     odom = Latest(h, Odometry, "/odom", SENSOR)
     joints = Latest(h, JointState, "/joint_states", SENSOR)
     commands = Latest(h, JointCommand, "/joint_command", RELIABLE, keep_all=True)
+    diagnostics: dict[str, dict[str, str]] = {}  # status name -> its values, the newest of each
+    h.node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: diagnostics.update(
+        {s.name: {kv.key: kv.value for kv in s.values} for s in m.status}), 10)
     robot = RobotModel.from_yaml()
     nominal = robot.nominal_base_height_m - robot.config.foot_radius_m  # base above the foot centres, m
     q = _sag_and_freeze(h, odom, joints)  # the reset waits for the sim's world (built from the latched grid)
@@ -158,6 +162,19 @@ def test_lockstep_stand_execute_and_stop(nodes):
     assert result.base_position_rms < 0.02
     assert feedback and max(f.time_from_start for f in feedback) > 1.0
     assert all(f.base_position_error < 0.05 for f in feedback)
+    # The loop as the controller counted it: lockstep answers every state, so no period is skipped.
+    duration_s = trajectory.time_s[-1] - trajectory.time_s[0]
+    assert result.ticks >= 0.95 * duration_s / 0.002 and result.skipped_ticks == 0
+    assert result.tick_compute_p99 > 0.0 and result.qp_failures == 0
+    # Both sides say so on /diagnostics (once a second, wall): the goal's loop, once its last tick is in.
+    h.spin_until(lambda: "sim: simulation" in diagnostics and int(diagnostics.get(
+        "controller: control loop", {}).get("ticks", -1)) == result.ticks, 10.0,
+        "/diagnostics from the controller (the goal's ticks) and the sim")
+    loop = diagnostics["controller: control loop"]
+    assert loop["mode"] == "tracking"
+    assert int(loop["skipped_ticks"]) == 0 and loop["watchdog_trips"] == "0"
+    assert diagnostics["sim: simulation"]["lockstep"] == "True"
+    assert int(diagnostics["sim: simulation"]["steps"]) > 1200
 
     # A 30 N, 0.1 s push while standing: the base moves and comes back.
     t_push = _t(odom.msg.header.stamp)

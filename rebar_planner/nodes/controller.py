@@ -10,12 +10,16 @@ estimated base has fallen. Services ``stand`` and ``stop`` (std_srvs/Trigger); a
 ``execute_trajectory`` (rebar_msgs_py/ExecuteTrajectory) tracks a whole-body reference, reports the
 base position error as feedback, and ends with a typed ``code`` (core/control/outcome.py StopCode):
 succeeded at the reference's end, aborted on the tick the controller left tracking (a fall, a stale
-state, an error, a stop), canceled or preempted.
+state, an error, a stop), canceled or preempted; the result also counts the goal's ticks, the control
+periods that got no timely command (core/control/tick_monitor.py) and the WBC QP failures. Publishes
+``/diagnostics`` once a second (wall): the loop (ticks, skipped periods, overruns, computation time),
+QP failures, watchdog trips and the controller's mode.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import time
 
 import numpy as np
 from nav_msgs.msg import Odometry
@@ -32,10 +36,12 @@ from rebar_planner.core.control.estimator import EstimatorParameters
 from rebar_planner.core.control.mpc import MpcParameters
 from rebar_planner.core.control.outcome import StopCode
 from rebar_planner.core.control.reference import Reference
+from rebar_planner.core.control.tick_monitor import TickMonitor
 from rebar_planner.core.control.wbc import WbcParameters
 from rebar_planner.core.robot import RobotModel
 from rebar_planner.core.sim.simulator import JointCommand, SensorReading
 from rebar_planner.nodes.conversions import MessageError, ros_parameter_default, trajectory_from_msg
+from rebar_planner.nodes.diagnostics import ERROR, OK, WARN, DiagnosticsPublisher, diagnostic_status
 from rebar_planner.nodes.qos import RELIABLE, SENSOR
 from rebar_planner.nodes.spin import run_node
 
@@ -122,6 +128,10 @@ class ControllerNode(Node):
         self._goal_handle = None
         self._errors: list[float] = []
         self._last_feedback_s = -np.inf
+        self._ticks = TickMonitor(params.wbc_period_s)  # the running (or last) goal's loop
+        self._qp_failures = 0  # the running (or last) goal's
+        self._qp_failures_total = 0
+        self._watchdog_trips = 0
         self._command_pub = self.create_publisher(JointCommandMsg, "/joint_command", RELIABLE)
         self.create_subscription(JointState, "/joint_states", self._on_joints, SENSOR)
         self.create_subscription(Imu, "/imu", self._on_imu, SENSOR)
@@ -131,6 +141,7 @@ class ControllerNode(Node):
         self._action = ActionServer(self, ExecuteTrajectory, "execute_trajectory", self._execute,
                                     goal_callback=self._on_goal, cancel_callback=lambda _: CancelResponse.ACCEPT)
         self.create_timer(params.state_timeout_s / 4.0, self._watchdog)
+        DiagnosticsPublisher(self, self._diagnostics)
 
     def now_s(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -149,6 +160,7 @@ class ControllerNode(Node):
         self._try_tick()
 
     def _try_tick(self) -> None:
+        started = time.perf_counter()
         if self._joints is None or self._imu is None or self._odom is None:
             return
         stamps = {stamp_seconds(m.header.stamp) for m in (self._joints, self._imu, self._odom)}
@@ -177,6 +189,10 @@ class ControllerNode(Node):
         if was_tracking and self.controller.mode == ControllerMode.SAFE_STOP:
             self._log_stop()
         self._publish(result.command, stamp)
+        if was_tracking and self._goal_handle is not None:  # the goal's loop
+            self._ticks.record(stamp, time.perf_counter() - started)
+            self._qp_failures += result.qp_fallback
+            self._qp_failures_total += result.qp_fallback
         self._track_goal(stamp, result)
 
     def _log_stop(self) -> None:
@@ -197,6 +213,7 @@ class ControllerNode(Node):
         now = self.now_s()
         if self.controller.mode == ControllerMode.TRACKING and self.controller.is_stale(now):
             result = self.controller.tick(now)  # enters the safe stop
+            self._watchdog_trips += 1
             self._log_stop()
             self._publish(result.command, now)
             self._finish_goal(self.controller.stop_code or StopCode.UNKNOWN, self.controller.stop_reason)
@@ -243,6 +260,8 @@ class ControllerNode(Node):
                                             message=f"bad trajectory: {exc}")
         # Each goal's feedback starts afresh: after a sim reset the clock restarts below the last goal's stamps.
         self._goal_handle, self._errors, self._last_feedback_s = goal_handle, [], -np.inf
+        self._ticks.reset()
+        self._qp_failures = 0
         self._goal_done = Future()
         self.controller.execute(reference, self._last_stamp)
         self.controller.restart_watchdog(self.now_s())
@@ -283,10 +302,35 @@ class ControllerNode(Node):
         if self._goal_handle is None or self._goal_done is None:
             return
         rms = float(np.sqrt(np.mean(np.square(self._errors)))) if self._errors else 0.0
-        self._goal_result = ExecuteTrajectory.Result(success=code == StopCode.SUCCEEDED, code=int(code),
-                                                     message=message, base_position_rms=rms)
+        loop = self._ticks.summary()
+        self._goal_result = ExecuteTrajectory.Result(
+            success=code == StopCode.SUCCEEDED, code=int(code), message=message, base_position_rms=rms,
+            ticks=loop.ticks, skipped_ticks=loop.skipped_periods, overrun_ticks=loop.overruns,
+            tick_compute_p99=loop.compute_p99_s, qp_failures=self._qp_failures)
         done, self._goal_handle, self._goal_done = self._goal_done, None, None
         done.set_result(True)
+
+    def _diagnostics(self) -> list:
+        """The loop of the running (or last) goal, QP failures, watchdog trips and the mode."""
+        loop = self._ticks.summary()
+        mode = self.controller.mode
+        code = self.controller.stop_code
+        level = OK
+        if loop.skipped_periods or loop.overruns or self._qp_failures:
+            level = WARN
+        if mode == ControllerMode.SAFE_STOP and code in (StopCode.FELL, StopCode.STATE_STALE,
+                                                         StopCode.CONTROLLER_ERROR):
+            level = ERROR
+        message = mode.value if mode != ControllerMode.SAFE_STOP else f"safe_stop ({code.name if code else '?'})"
+        return [
+            diagnostic_status(self, "control loop", level, message, {
+                "mode": mode.value, "ticks": loop.ticks, "skipped_ticks": loop.skipped_periods,
+                "overrun_ticks": loop.overruns, "period_s": self._ticks.period_s,
+                "compute_median_s": loop.compute_median_s, "compute_p99_s": loop.compute_p99_s,
+                "compute_max_s": loop.compute_max_s, "qp_failures": self._qp_failures,
+                "qp_failures_total": self._qp_failures_total, "watchdog_trips": self._watchdog_trips,
+                "stop_code": code.name if code else "", "stop_reason": self.controller.stop_reason or ""}),
+        ]
 
 
 def main(args: list[str] | None = None) -> None:

@@ -5,7 +5,9 @@ Subscribes ``/rebar_grid`` (latched; the world is built when it arrives) and
 ``/imu`` and ``/odom`` (motion-capture-like base pose and twist, twist in the base frame).
 Lockstep mode: the world advances one control period only when the command for the
 current step (JointCommand.step) has arrived; the state is re-sent while it waits.
-Real-time mode: a timer advances it at ``real_time_factor`` with the latest command.
+Real-time mode: a thread advances it at ``real_time_factor`` against absolute wall-clock deadlines with
+the latest command, and counts the steps that started late and the steps taken without a command for the
+state just before them (a control period the controller missed).
 A command takes effect ``latency_s`` of sim time after it arrives (in lockstep, deterministically).
 Services: ``~/reset`` (std_srvs/Trigger: time restarts at 0 with the robot at rest in the
 configuration of parameter ``reset_configuration`` (pinocchio q: base x y z, quaternion x y z w,
@@ -17,11 +19,15 @@ clear of obstacles) and
 the base) and ``~/slip`` (std_msgs/Float64MultiArray ``[leg_index, duration_s, friction_scale]``: the
 sliding friction of that foot, robot leg order, times ``friction_scale`` in [0, 1] for ``duration_s``
 from now, then restored; a reset restores it too). A malformed push or slip is logged and ignored.
+``/diagnostics`` once a second (wall): steps, the real-time factor reached, late steps and steps
+without a fresh command.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import threading
+import time
 
 import numpy as np
 from nav_msgs.msg import Odometry
@@ -38,6 +44,7 @@ from rebar_planner.core.control.reference import bar_stance_footholds, stance_co
 from rebar_planner.core.robot import RobotModel
 from rebar_planner.core.sim import JointCommand, RebarSim, SensorReading, SimParameters
 from rebar_planner.nodes.conversions import MessageError, grid_from_msg, ros_parameter_default
+from rebar_planner.nodes.diagnostics import OK, WARN, DiagnosticsPublisher, diagnostic_status
 from rebar_planner.nodes.qos import LATCHED, RELIABLE, SENSOR
 from rebar_planner.nodes.spin import run_node
 
@@ -138,6 +145,12 @@ class SimNode(Node):
         self.lockstep = bool(self.get_parameter("lockstep").value)
         self.sim: RebarSim | None = None
         self.muted = False
+        self._lock = threading.Lock()  # the sim is stepped by the real-time thread and reset by callbacks
+        self._last_command_step: int | None = None  # of the newest command since the last reset
+        self.late_steps = 0  # real time: steps that started more than a period after their deadline
+        self.stale_command_steps = 0  # steps taken without the command for the state before them
+        self.steps = 0
+        self._rate_mark = (time.monotonic(), 0.0)  # (wall s, sim s) at the last diagnostics
         self._clock_pub = self.create_publisher(Clock, "/clock", 10)
         self._joint_pub = self.create_publisher(JointState, "/joint_states", SENSOR)
         self._imu_pub = self.create_publisher(Imu, "/imu", SENSOR)
@@ -148,13 +161,25 @@ class SimNode(Node):
         self.create_subscription(Float64MultiArray, "~/slip", self._on_slip, RELIABLE)
         self.create_service(Trigger, "~/reset", self._on_reset)
         self.create_service(SetBool, "~/mute_sensors", self._on_mute)
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
         if self.lockstep:
             self.create_timer(REPUBLISH_PERIOD_S, self._republish)
         else:
             rtf = float(self.get_parameter("real_time_factor").value)
             if not rtf > 0.0:
                 raise ValueError(f"real_time_factor must be positive, got {rtf}")
-            self.create_timer(self.params.control_period_s / rtf, self._advance_real_time)
+            self._thread = threading.Thread(target=self._run_real_time, args=(self.params.control_period_s / rtf,),
+                                            name="sim-real-time", daemon=True)
+            self._thread.start()
+        DiagnosticsPublisher(self, self._diagnostics)
+
+    def destroy_node(self) -> None:
+        """Stop the real-time thread before the node goes."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=1.0)
+        super().destroy_node()
 
     @property
     def step_index(self) -> int:
@@ -163,36 +188,61 @@ class SimNode(Node):
     def _on_grid(self, msg: RebarGridMsg) -> None:
         try:
             grid = grid_from_msg(msg)
-            self.sim = RebarSim(self.robot, grid, self.params)
+            sim = RebarSim(self.robot, grid, self.params)
         except (MessageError, ValueError) as exc:
             self.get_logger().error(f"cannot build the world from the grid: {exc}")
             return
         self.get_logger().info(f"world built from grid '{grid.name}': {len(grid.bars)} bars, "
                                f"{len(grid.obstacles)} obstacles; lockstep={self.lockstep}")
-        self._publish_state()
+        with self._lock:
+            self.sim, self._last_command_step = sim, None
+            self._publish_state()
 
     def _on_command(self, msg: JointCommandMsg) -> None:
         if self.sim is None:
             return
-        if self.lockstep and msg.step != self.step_index:
-            return  # a late command for an earlier step, or one from before a reset
-        try:
-            self.sim.set_command(command_from_msg(msg, self.robot.joint_names))
-        except (MessageError, ValueError) as exc:
-            self.get_logger().warning(f"rejected joint command: {exc}")
-            return
-        if self.lockstep:
-            self.sim.advance()
-            self._publish_state()
+        with self._lock:
+            if self.lockstep and msg.step != self.step_index:
+                return  # a late command for an earlier step, or one from before a reset
+            try:
+                self.sim.set_command(command_from_msg(msg, self.robot.joint_names))
+            except (MessageError, ValueError) as exc:
+                self.get_logger().warning(f"rejected joint command: {exc}")
+                return
+            self._last_command_step = int(msg.step)
+            if self.lockstep:
+                self._step()
 
-    def _advance_real_time(self) -> None:
-        if self.sim is not None:
-            self.sim.advance()
-            self._publish_state()
+    def _run_real_time(self, period_wall_s: float) -> None:
+        """Step every ``period_wall_s`` against absolute deadlines; a step that starts a period late is counted."""
+        deadline = time.monotonic()
+        while not self._stop.is_set():
+            deadline += period_wall_s
+            wait_s = deadline - time.monotonic()
+            if wait_s > 0.0:
+                if self._stop.wait(wait_s):
+                    return
+            elif -wait_s > period_wall_s:
+                self.late_steps += 1
+            with self._lock:
+                if self.sim is not None:
+                    self._count_stale_command()
+                    self._step()
+
+    def _count_stale_command(self) -> None:
+        """Real time: count a step whose newest command answered an older state than the current one."""
+        if self._last_command_step is not None and not self.muted and self._last_command_step < self.step_index:
+            self.stale_command_steps += 1
+
+    def _step(self) -> None:
+        self.sim.advance()
+        self.steps += 1
+        self._publish_state()
 
     def _republish(self) -> None:
-        if self.sim is not None:
-            self._publish_state()
+        with self._lock:
+            if self.sim is not None:
+                self._publish_state()
 
     def _publish_state(self) -> None:
         sim = self.sim
@@ -205,6 +255,13 @@ class SimNode(Node):
         self._joint_pub.publish(joints)  # last: the controller ticks on it
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        with self._lock:
+            response = self._reset(response)
+            self._last_command_step = None  # the commands from before the reset answered states no longer there
+        return response
+
+    def _reset(self, response: Trigger.Response) -> Trigger.Response:
+        """Reset the world (caller holds the lock) and say where the robot is."""
         if self.sim is None:
             response.success, response.message = False, "no grid received yet on /rebar_grid"
             return response
@@ -247,7 +304,8 @@ class SimNode(Node):
             self.get_logger().warning(f"push needs [fx, fy, fz, duration_s] and a world, got {values.tolist()}")
             return
         try:
-            self.sim.push(values[:3], float(values[3]))
+            with self._lock:
+                self.sim.push(values[:3], float(values[3]))
         except ValueError as exc:
             self.get_logger().warning(str(exc))
             return
@@ -260,12 +318,28 @@ class SimNode(Node):
             return
         try:
             leg, duration_s, friction_scale = slip_from_msg(msg.data)
-            self.sim.slip(leg, duration_s, friction_scale)
+            with self._lock:
+                self.sim.slip(leg, duration_s, friction_scale)
         except (MessageError, ValueError) as exc:
             self.get_logger().warning(f"rejected slip: {exc}")
             return
         self.get_logger().info(f"slip: {self.robot.legs[leg]} foot friction x {friction_scale} for {duration_s} s "
                                f"at t = {self.sim.time_s:.3f} s")
+
+    def _diagnostics(self) -> list:
+        """Steps, the real-time factor since the last report, late steps and steps without a fresh command."""
+        now_wall = time.monotonic()
+        sim_s = self.sim.time_s if self.sim is not None else 0.0
+        wall0, sim0 = self._rate_mark
+        self._rate_mark = (now_wall, sim_s)
+        factor = (sim_s - sim0) / (now_wall - wall0) if now_wall > wall0 and sim_s >= sim0 else float("nan")
+        missed = self.late_steps + self.stale_command_steps
+        level = WARN if missed and not self.lockstep else OK
+        message = "lockstep" if self.lockstep else f"real time, {missed} missed steps"
+        return [diagnostic_status(self, "simulation", level, message, {
+            "lockstep": self.lockstep, "steps": self.steps, "sim_time_s": sim_s, "real_time_factor": factor,
+            "late_steps": self.late_steps, "stale_command_steps": self.stale_command_steps,
+            "control_period_s": self.params.control_period_s})]
 
 
 def main(args: list[str] | None = None) -> None:

@@ -80,6 +80,7 @@ class TickResult:
     base_position_error_m: float
     wbc: WbcSolution | None = None
     mpc: MpcSolution | None = None
+    qp_fallback: bool = False  # the WBC QP failed: the fallback joint PD held the reference
 
 
 class LocomotionController:
@@ -173,7 +174,8 @@ class LocomotionController:
             self._last_mpc_s = now_s
         solution = self.wbc.solve(q, v, ref, self._mpc.forces, ref.contact)
         command = solution.command
-        if solution.status == "PROXQP_SOLVED":
+        solved = solution.status == "PROXQP_SOLVED"
+        if solved:
             self._last_good_effort = command.effort.copy()
         else:  # keep the last feasible torques and hold the reference joints until the QP recovers
             nj = self.robot.nj
@@ -181,7 +183,7 @@ class LocomotionController:
                                    effort=self._last_good_effort.copy(), kp=np.full(nj, self.p.fallback_kp),
                                    kd=np.full(nj, self.p.fallback_kd))
         error = float(np.linalg.norm(ref.base_position - q[0:3]))
-        return TickResult(command, self.mode, t_ref, error, solution, self._mpc)
+        return TickResult(command, self.mode, t_ref, error, solution, self._mpc, qp_fallback=not solved)
 
     def restart_watchdog(self, now_s: float) -> None:
         """Count state age from ``now_s``: after work that blocked the caller (building a reference)."""
