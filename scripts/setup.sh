@@ -39,21 +39,28 @@ else
   log "pinned packages already installed"
 fi
 
-# 3. The interface package rebar_msgs_py (rosidl + CMake, installed into the venv prefix).
+# 3. The interface packages (rosidl + CMake, installed into the venv prefix): rebar_msgs_py, and
+#    tf2_msgs (TFMessage for /tf) where the environment has none (the ROS 2 wheels on PyPI ship none).
 export AMENT_PREFIX_PATH=$VENV CMAKE_PREFIX_PATH=$VENV
-msgs_digest=$(cd "$ROOT/rebar_msgs_py" && find . -type f | sort | xargs cat | sha256sum | cut -d' ' -f1)
-msgs_digest=$msgs_digest-$lock_digest
-if [ "$(cat "$VENV/.rebar-msgs" 2>/dev/null)" != "$msgs_digest" ]; then
-  log "building rebar_msgs_py"
-  mkdir -p "$BUILD/rebar_msgs_py"
-  cmake -S "$ROOT/rebar_msgs_py" -B "$BUILD/rebar_msgs_py" -DCMAKE_INSTALL_PREFIX="$VENV" \
-    -DPython3_EXECUTABLE="$PY" -DBUILD_TESTING=OFF -DCMAKE_BUILD_TYPE=Release > "$BUILD/rebar_msgs_py.log" 2>&1 \
-    || fail "configuring rebar_msgs_py failed, see $BUILD/rebar_msgs_py.log: $(grep -m1 -A3 'CMake Error' "$BUILD/rebar_msgs_py.log" | tr '\n' ' ')"
-  cmake --build "$BUILD/rebar_msgs_py" --target install -- -j"$(nproc)" >> "$BUILD/rebar_msgs_py.log" 2>&1 \
-    || fail "building rebar_msgs_py failed, see $BUILD/rebar_msgs_py.log"
-  echo "$msgs_digest" > "$VENV/.rebar-msgs"
-else
-  log "rebar_msgs_py is up to date"
+build_interfaces() {  # name, source directory
+  local name=$1 src=$2 stamp=$VENV/.rebar-msgs-$1 digest
+  digest=$(cd "$src" && find . -type f | sort | xargs cat | sha256sum | cut -d' ' -f1)-$lock_digest
+  if [ "$(cat "$stamp" 2>/dev/null)" = "$digest" ]; then
+    log "$name is up to date"
+    return
+  fi
+  log "building $name"
+  mkdir -p "$BUILD/$name"
+  cmake -S "$src" -B "$BUILD/$name" -DCMAKE_INSTALL_PREFIX="$VENV" \
+    -DPython3_EXECUTABLE="$PY" -DBUILD_TESTING=OFF -DCMAKE_BUILD_TYPE=Release > "$BUILD/$name.log" 2>&1 \
+    || fail "configuring $name failed, see $BUILD/$name.log: $(grep -m1 -A3 'CMake Error' "$BUILD/$name.log" | tr '\n' ' ')"
+  cmake --build "$BUILD/$name" --target install -- -j"$(nproc)" >> "$BUILD/$name.log" 2>&1 \
+    || fail "building $name failed, see $BUILD/$name.log"
+  echo "$digest" > "$stamp"
+}
+build_interfaces rebar_msgs_py "$ROOT/rebar_msgs_py"
+if [ -f "$VENV/.rebar-msgs-tf2_msgs" ] || ! "$PY" -c 'import tf2_msgs.msg' 2>/dev/null; then
+  build_interfaces tf2_msgs "$ROOT/interfaces/tf2_msgs"
 fi
 
 # 4. rebar_planner, as colcon installs an ament_python package.

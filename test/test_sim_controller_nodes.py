@@ -333,3 +333,44 @@ def test_an_execution_after_a_longer_one_and_a_sim_reset_still_gets_feedback(nod
     for result in results:
         assert result.success, result.message
         assert result.feedback and min(t for t, _ in result.feedback) < 0.1, result.feedback[:3]
+
+
+@pytest.mark.slow
+def test_the_controller_publishes_the_robot_for_rviz_and_foxglove(nodes):
+    """/robot_description (a URDF pinocchio loads), /tf_static and /tf: one tree from map to every foot, and
+    the /tf base pose is the controller's estimate (the sim's motion-capture pose here)."""
+    import pinocchio as pin
+    from std_msgs.msg import String
+    from tf2_msgs.msg import TFMessage
+
+    from rebar_planner.nodes.qos import LATCHED, TF
+
+    h = nodes
+    _start_all(h, lockstep=True)
+    description = Latest(h, String, "/robot_description", LATCHED)
+    static = Latest(h, TFMessage, "/tf_static", LATCHED)
+    dynamic = Latest(h, TFMessage, "/tf", TF, keep_all=True)
+    odom = Latest(h, Odometry, "/odom", SENSOR, keep_all=True)
+    h.spin_until(lambda: h.call(Trigger, "/sim/reset", Trigger.Request()).success, 30.0, "the sim's world")
+    h.spin_until(lambda: description.msg is not None and static.msg is not None and len(dynamic.all) >= 3,
+                 30.0, "/robot_description, /tf_static and /tf")
+    model = pin.buildModelFromXML(description.msg.data, pin.JointModelFreeFlyer())
+    robot = RobotModel.from_yaml()
+    assert model.nq == robot.model.nq and model.nv == robot.model.nv
+    parent = {t.child_frame_id: t.header.frame_id for t in static.msg.transforms}
+    latest = dynamic.all[-1]
+    parent.update({t.child_frame_id: t.header.frame_id for t in latest.transforms})
+    for foot in robot.config.foot_frames.values():
+        chain, frame = [foot], foot
+        while frame in parent and len(chain) < 20:
+            frame = parent[frame]
+            chain.append(frame)
+        assert chain[-1] == "map", chain
+    base = next(t for t in latest.transforms if t.child_frame_id == "base")
+    stamp = _t(latest.transforms[0].header.stamp)
+    assert base.header.frame_id == "odom" and all(_t(t.header.stamp) == stamp for t in latest.transforms)
+    same = [m for m in odom.all if _t(m.header.stamp) == stamp]  # the robot sags on damping: same stamp only
+    assert same, f"no /odom stamped {stamp}"
+    p = same[-1].pose.pose.position
+    assert np.allclose([base.transform.translation.x, base.transform.translation.y, base.transform.translation.z],
+                       [p.x, p.y, p.z], atol=0.005)

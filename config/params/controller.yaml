@@ -4,6 +4,8 @@
   ros__parameters:
     robot_file: ""                # empty: config/robot/go1.yaml
     use_sim_time: true
+    tf_period_s: 0.02             # s: /tf of the estimated robot (0: no /tf, /tf_static, /robot_description)
+    world_frame: "map"            # /tf_static puts the estimate's odom frame here (identity)
     mpc_period_s: 0.01
     wbc_period_s: 0.002
     state_timeout_s: 0.02

@@ -16,6 +16,10 @@
       - /clock
       - /controller/state
       - /trial_report
+      - /tf
+      - /tf_static
+      - /robot_description
+      - /diagnostics
     all_topics: false            # true: record every topic that has a publisher
     discovery_period_s: 0.1      # s, graph polling for new topics
     flush_period_s: 1.0          # s, at most this much data is lost if the recorder is killed

@@ -13,7 +13,8 @@ succeeded at the reference's end, aborted on the tick the controller left tracki
 state, an error, a stop), canceled or preempted; the result also counts the goal's ticks, the control
 periods that got no timely command (core/control/tick_monitor.py) and the WBC QP failures. Publishes
 ``/diagnostics`` once a second (wall): the loop (ticks, skipped periods, overruns, computation time),
-QP failures, watchdog trips and the controller's mode.
+QP failures, watchdog trips and the controller's mode. Publishes the estimated robot for RViz and Foxglove
+(nodes/robot_tf.py): ``/robot_description``, ``/tf_static``, and ``/tf`` every ``tf_period_s``.
 """
 
 from __future__ import annotations
@@ -40,9 +41,10 @@ from rebar_planner.core.control.tick_monitor import TickMonitor
 from rebar_planner.core.control.wbc import WbcParameters
 from rebar_planner.core.robot import RobotModel
 from rebar_planner.core.sim.simulator import JointCommand, SensorReading
-from rebar_planner.nodes.conversions import MessageError, ros_parameter_default, trajectory_from_msg
+from rebar_planner.nodes.conversions import MessageError, ros_parameter_default, stamp_msg, trajectory_from_msg
 from rebar_planner.nodes.diagnostics import ERROR, OK, WARN, DiagnosticsPublisher, diagnostic_status
 from rebar_planner.nodes.qos import RELIABLE, SENSOR
+from rebar_planner.nodes.robot_tf import RobotTfPublisher
 from rebar_planner.nodes.spin import run_node
 
 PARAMETER_GROUPS: dict[str, type] = {"": ControllerParameters, "mpc.": MpcParameters, "wbc.": WbcParameters,
@@ -101,6 +103,8 @@ class ControllerNode(Node):
     def __init__(self) -> None:
         super().__init__("controller")
         self.declare_parameter("robot_file", "")
+        self.declare_parameter("tf_period_s", 0.02)  # s (node clock): /tf of the estimated robot; 0: none
+        self.declare_parameter("world_frame", "map")  # the frame /tf_static places the estimate's odom frame in
         groups = {}
         for prefix, cls in PARAMETER_GROUPS.items():
             defaults = cls()
@@ -142,6 +146,10 @@ class ControllerNode(Node):
                                     goal_callback=self._on_goal, cancel_callback=lambda _: CancelResponse.ACCEPT)
         self.create_timer(params.state_timeout_s / 4.0, self._watchdog)
         DiagnosticsPublisher(self, self._diagnostics)
+        self._tf_period_s = float(self.get_parameter("tf_period_s").value)
+        self._tf = RobotTfPublisher(self, self.robot, self.get_parameter("world_frame").value) \
+            if self._tf_period_s > 0.0 else None
+        self._last_tf_s = -np.inf
 
     def now_s(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -194,6 +202,15 @@ class ControllerNode(Node):
             self._qp_failures += result.qp_fallback
             self._qp_failures_total += result.qp_fallback
         self._track_goal(stamp, result)
+        self._publish_tf(stamp)
+
+    def _publish_tf(self, stamp: float) -> None:
+        """/tf of the estimated robot every ``tf_period_s`` (and at once after a sim reset)."""
+        q = self.controller.estimated_configuration
+        if self._tf is None or q is None or self._last_tf_s <= stamp < self._last_tf_s + self._tf_period_s:
+            return
+        self._tf.publish(q, stamp_msg(stamp))
+        self._last_tf_s = stamp
 
     def _log_stop(self) -> None:
         """Say why the controller just left tracking: a fall as an error, any other stop as a warning."""

@@ -22,6 +22,14 @@ class MessageError(ValueError):
     """A message does not describe a valid core object; the text says which field."""
 
 
+def stamp_msg(time_s: float):
+    """builtin_interfaces/Time of ``time_s`` seconds."""
+    from builtin_interfaces.msg import Time
+
+    nanoseconds = round(time_s * 1e9)
+    return Time(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
+
+
 def ros_parameter_default(value: object) -> object:
     """A dataclass default as a ROS parameter value: a tuple (e.g. a position) becomes a list of floats, so
     that it is a DOUBLE_ARRAY whatever its literal; the parameter dataclasses turn the list back into a tuple."""

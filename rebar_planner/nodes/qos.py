@@ -15,3 +15,7 @@ SENSOR = qos_profile_sensor_data
 
 # Commands and reports: reliable, volatile.
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+
+# /tf as tf2's broadcaster sends it (reliable, a deep volatile history); /tf_static and /robot_description are
+# LATCHED, as tf2's static broadcaster and robot_state_publisher send them.
+TF = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)

@@ -21,11 +21,11 @@ from rebar_planner.bag.qos import request_for_offers
 from rebar_planner.bag.ros_interop import from_rclpy, message_class, to_rclpy
 from rebar_planner.nodes.spin import run_node
 
-# Every topic of the project (DESIGN sections 1 and 4).
+# Every topic of the project (the README's node table).
 PROJECT_TOPICS = [
     "/rebar_grid", "/rebar_grid/markers", "/torso_path", "/contact_plan", "/contact_plan/markers",
     "/whole_body_trajectory", "/joint_states", "/imu", "/odom", "/joint_command", "/clock",
-    "/controller/state", "/trial_report",
+    "/controller/state", "/trial_report", "/tf", "/tf_static", "/robot_description", "/diagnostics",
 ]  # fmt: skip
 
 

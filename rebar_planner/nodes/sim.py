@@ -43,20 +43,12 @@ from std_srvs.srv import SetBool, Trigger
 from rebar_planner.core.control.reference import bar_stance_footholds, stance_configuration
 from rebar_planner.core.robot import RobotModel
 from rebar_planner.core.sim import JointCommand, RebarSim, SensorReading, SimParameters
-from rebar_planner.nodes.conversions import MessageError, grid_from_msg, ros_parameter_default
+from rebar_planner.nodes.conversions import MessageError, grid_from_msg, ros_parameter_default, stamp_msg
 from rebar_planner.nodes.diagnostics import OK, WARN, DiagnosticsPublisher, diagnostic_status
 from rebar_planner.nodes.qos import LATCHED, RELIABLE, SENSOR
 from rebar_planner.nodes.spin import run_node
 
 REPUBLISH_PERIOD_S = 0.05  # lockstep: re-send the state this often (wall) while no command arrives
-
-
-def stamp_msg(time_s: float):
-    """builtin_interfaces/Time of ``time_s`` seconds."""
-    from builtin_interfaces.msg import Time
-
-    nanoseconds = round(time_s * 1e9)
-    return Time(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
 
 
 def sensor_messages(reading: SensorReading, joint_names: list[str], frame_id: str = "map",

@@ -185,6 +185,11 @@ class LocomotionController:
         error = float(np.linalg.norm(ref.base_position - q[0:3]))
         return TickResult(command, self.mode, t_ref, error, solution, self._mpc, qp_fallback=not solved)
 
+    @property
+    def estimated_configuration(self) -> np.ndarray | None:
+        """The estimated pinocchio configuration (base xyz, quaternion xyzw, joints); None before a state."""
+        return self._q
+
     def restart_watchdog(self, now_s: float) -> None:
         """Count state age from ``now_s``: after work that blocked the caller (building a reference)."""
         if self.last_state_s is not None:
