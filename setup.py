@@ -35,6 +35,7 @@ setup(
         (f"share/{PACKAGE}/config/robot", config_files("config/robot/*.yaml")),
         (f"share/{PACKAGE}/config/params", config_files("config/params/*.yaml")),
         (f"share/{PACKAGE}/config/profiles/realistic", config_files("config/profiles/realistic/*.yaml")),
+        (f"share/{PACKAGE}/config/foxglove", config_files("config/foxglove/*.json")),
     ],
     install_requires=["setuptools"],
     zip_safe=False,
