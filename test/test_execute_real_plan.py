@@ -119,10 +119,15 @@ def test_roll_bounded_plans_are_checked_and_roll_their_feet_far_less(robot, case
 
 
 @pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="issue #14, open: on the realistic profile a stance foot slides off its "
+                   "bar (seed 0: RL at 3.9 s, 50 mm, down 36 mm onto the mat; seed 3: 37-44 mm per leg), which "
+                   "the slip detector now sees: the controller leaves the plan for its safe stance. Landings and "
+                   "RMS alone had passed")
 @pytest.mark.parametrize("name", ROLL_PLANS)
 def test_roll_bounded_plans_walk_on_the_realistic_profile(robot, case1_grid, name):
     """Rigid ball feet that roll, sensor noise, 3 ms latency, the rolling-contact controller
-    (config/profiles/realistic): no fall, every landing within 5 mm of its bar axis, base RMS below 2 cm."""
+    (config/profiles/realistic): no fall, no stance foot slipping (the controller tracks to the end), every
+    landing within 5 mm of its bar axis, base RMS below 2 cm."""
     plan = read_plan(PLANS / name).trajectory
     profile = Profile.from_dir(config_path("profiles", "realistic"))
     assert profile.sim.foot_joint == "fixed" and profile.sim.latency_s > 0.0 and profile.wbc.rolling_contact

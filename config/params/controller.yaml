@@ -19,6 +19,10 @@
     fall_height_drop_m: 0.08      # fall: base this far below the reference's base height (.inf: off)
     fall_tilt_rad: 0.6            # fall: base z-axis this far from the reference's
     fall_position_error_m: 0.15   # fall: base this far from the reference's base position
+    slip_distance_m: 0.015        # slip: a settled stance foot this far from where it stood (.inf: off)
+    slip_settle_s: 0.05           # stance time before a foot's position is taken as where it stands
+    safe_stance_swing_s: 0.3      # after a slip, each swinging foot is put down within this
+    safe_stance_swing_height_m: 0.02
     mpc:
       horizon_steps: 10
       step_dt_s: 0.02

@@ -9,8 +9,9 @@ joint damping) when no state arrived for ``state_timeout_s``; the core enters it
 estimated base has fallen. Services ``stand`` and ``stop`` (std_srvs/Trigger); action
 ``execute_trajectory`` (rebar_msgs_py/ExecuteTrajectory) tracks a whole-body reference, reports the
 base position error as feedback, and ends with a typed ``code`` (core/control/outcome.py StopCode):
-succeeded at the reference's end, aborted on the tick the controller left tracking (a fall, a stale
-state, an error, a stop), canceled or preempted; the result also counts the goal's ticks, the control
+succeeded at the reference's end, aborted on the tick the controller left tracking (a fall, a slip, a
+stale state, an error, a stop), canceled or preempted; after a slip the controller keeps standing on four
+feet (its safe stance) for the client to re-plan from; the result also counts the goal's ticks, the control
 periods that got no timely command (core/control/tick_monitor.py) and the WBC QP failures. Publishes
 ``/diagnostics`` once a second (wall): the loop (ticks, skipped periods, overruns, computation time),
 QP failures, watchdog trips and the controller's mode. Publishes the estimated robot for RViz and Foxglove
@@ -194,7 +195,7 @@ class ControllerNode(Node):
             self.controller.stop(f"controller error: {exc}", StopCode.CONTROLLER_ERROR)
             self.get_logger().error(str(exc))
             result = self.controller.tick(stamp)
-        if was_tracking and self.controller.mode == ControllerMode.SAFE_STOP:
+        if was_tracking and self.controller.mode != ControllerMode.TRACKING:
             self._log_stop()
         self._publish(result.command, stamp)
         if was_tracking and self._goal_handle is not None:  # the goal's loop
@@ -213,7 +214,7 @@ class ControllerNode(Node):
         self._last_tf_s = stamp
 
     def _log_stop(self) -> None:
-        """Say why the controller just left tracking: a fall as an error, any other stop as a warning."""
+        """Say why the controller just left tracking: a fall as an error, a slip or any other stop as a warning."""
         code = self.controller.stop_code or StopCode.UNKNOWN
         line = f"safe stop ({code.name}): {self.controller.stop_reason}"
         if code == StopCode.FELL:
@@ -228,7 +229,7 @@ class ControllerNode(Node):
 
     def _watchdog(self) -> None:
         now = self.now_s()
-        if self.controller.mode == ControllerMode.TRACKING and self.controller.is_stale(now):
+        if self.controller.follows_reference and self.controller.is_stale(now):
             result = self.controller.tick(now)  # enters the safe stop
             self._watchdog_trips += 1
             self._log_stop()
@@ -333,12 +334,12 @@ class ControllerNode(Node):
         mode = self.controller.mode
         code = self.controller.stop_code
         level = OK
-        if loop.skipped_periods or loop.overruns or self._qp_failures:
+        if loop.skipped_periods or loop.overruns or self._qp_failures or mode == ControllerMode.SAFE_STANCE:
             level = WARN
         if mode == ControllerMode.SAFE_STOP and code in (StopCode.FELL, StopCode.STATE_STALE,
                                                          StopCode.CONTROLLER_ERROR):
             level = ERROR
-        message = mode.value if mode != ControllerMode.SAFE_STOP else f"safe_stop ({code.name if code else '?'})"
+        message = mode.value if code is None or mode == ControllerMode.TRACKING else f"{mode.value} ({code.name})"
         return [
             diagnostic_status(self, "control loop", level, message, {
                 "mode": mode.value, "ticks": loop.ticks, "skipped_ticks": loop.skipped_periods,

@@ -1,9 +1,12 @@
 """The locomotion controller: estimator, 100 Hz MPC and 500 Hz WBC around a reference.
 
-Modes: idle (damping), tracking a reference (stand or execute), and a safe stop (zero
-feed-forward, joint damping only) entered on request, when the state goes stale for
-longer than the watchdog timeout, or when the estimated base has fallen (core/control/fall.py);
-``stop_code`` says which (core/control/outcome.py). Time is whatever clock the caller uses (sim or wall).
+Modes: idle (damping), tracking a reference (stand or execute), a safe stance and a safe stop.
+The safe stance is entered when a stance foot slips (core/control/slip.py): the tracked reference is
+left, any swinging foot is put down where the reference would have landed it, and the base stands over
+the four feet, tracked by MPC + WBC as before, so a re-plan can start from there. The safe stop (zero
+feed-forward, joint damping only) is entered on request, when the state goes stale for longer than the
+watchdog timeout, or when the estimated base has fallen (core/control/fall.py). ``stop_code`` says why
+tracking ended (core/control/outcome.py). Time is whatever clock the caller uses (sim or wall).
 """
 
 from __future__ import annotations
@@ -19,7 +22,13 @@ from rebar_planner.core.control.fall import FallCheck, FallLimits, check_fall
 from rebar_planner.core.control.friction import friction_demand
 from rebar_planner.core.control.mpc import CentroidalMpc, CentroidalState, MpcParameters, MpcSolution
 from rebar_planner.core.control.outcome import StopCode
-from rebar_planner.core.control.reference import CrawlParameters, Reference, stand_reference_from_state
+from rebar_planner.core.control.reference import (
+    CrawlParameters,
+    Reference,
+    safe_stance_reference,
+    stand_reference_from_state,
+)
+from rebar_planner.core.control.slip import SlipDetector, SlipEvent, SlipLimits
 from rebar_planner.core.control.threads import limit_blas_threads
 from rebar_planner.core.control.wbc import WbcParameters, WbcSolution, WholeBodyController
 from rebar_planner.core.robot import RobotModel
@@ -31,6 +40,7 @@ class ControllerMode(enum.Enum):
 
     IDLE = "idle"
     TRACKING = "tracking"
+    SAFE_STANCE = "safe_stance"  # after a slip: four feet down, standing, tracked
     SAFE_STOP = "safe_stop"
 
 
@@ -59,10 +69,23 @@ class ControllerParameters:
     fall_height_drop_m: float = 0.08  # base below the reference's base height
     fall_tilt_rad: float = 0.6  # base z-axis from the reference's (plans tilt the base at most 0.25 rad)
     fall_position_error_m: float = 0.15  # base from the reference's base position
+    # Slip detection (core/control/slip.py) while tracking: a settled stance foot this far from where its stance
+    # began has slipped (inf: off); the controller then goes to its safe stance, each swinging foot put down in
+    # safe_stance_swing_s over a bump of safe_stance_swing_height_m.
+    slip_distance_m: float = 0.015
+    slip_settle_s: float = 0.05
+    safe_stance_swing_s: float = 0.3
+    safe_stance_swing_height_m: float = 0.02
 
     def __post_init__(self) -> None:
-        """Refuse fall limits that are not positive (inf switches one off)."""
+        """Refuse fall and slip limits that are not positive (inf switches one off)."""
         _ = self.fall_limits  # FallLimits refuses a limit that is not positive
+        _ = self.slip_limits
+
+    @property
+    def slip_limits(self) -> SlipLimits:
+        """The slip detector's limits."""
+        return SlipLimits(self.slip_distance_m, self.slip_settle_s)
 
     @property
     def fall_limits(self) -> FallLimits:
@@ -106,6 +129,8 @@ class LocomotionController:
         self.stop_code: StopCode | None = None  # why the last safe stop was entered; None while never stopped
         self.last_fall_check: FallCheck | None = None  # the latest tick's fall check while tracking
         self._fall_limits = self.p.fall_limits
+        self.slip = SlipDetector(self.p.slip_limits)
+        self.last_slip: SlipEvent | None = None  # the slip that ended the last tracked reference
         self._q: np.ndarray | None = None
         self._v: np.ndarray | None = None
         self._last_mpc_s = -np.inf
@@ -132,6 +157,8 @@ class LocomotionController:
         self.stop_reason = ""
         self.stop_code = None
         self.last_fall_check = None
+        self.last_slip = None
+        self.slip.reset()
 
     def stand(self, now_s: float, params: CrawlParameters | None = None) -> None:
         """Rise (or settle) to the nominal height above the feet where they stand now."""
@@ -155,11 +182,16 @@ class LocomotionController:
     def finished(self, now_s: float) -> bool:
         return self.reference is not None and self.reference_time(now_s) >= self.reference.duration_s
 
+    @property
+    def follows_reference(self) -> bool:
+        """Tracking a reference: the goal's (TRACKING) or the safe stance after a slip."""
+        return self.mode in (ControllerMode.TRACKING, ControllerMode.SAFE_STANCE)
+
     def tick(self, now_s: float) -> TickResult:
         """The command for ``now_s``: WBC every call, MPC when its period has elapsed."""
-        if self.mode == ControllerMode.TRACKING and self.is_stale(now_s):
+        if self.follows_reference and self.is_stale(now_s):
             self.stop(f"state stale: last at {self.last_state_s}, now {now_s:.3f} s", StopCode.STATE_STALE)
-        if self.mode != ControllerMode.TRACKING or self.reference is None or self._q is None:
+        if not self.follows_reference or self.reference is None or self._q is None:
             return TickResult(self.safe_command(), self.mode, 0.0, float("nan"))
         t_ref = self.reference_time(now_s)
         ref = self.reference.sample(t_ref)
@@ -169,6 +201,11 @@ class LocomotionController:
         if self.last_fall_check.fell:  # tracking a fallen robot only flails: damp it instead
             self.stop(f"fell: {self.last_fall_check.describe()}", StopCode.FELL)
             return TickResult(self.safe_command(), self.mode, t_ref, self.last_fall_check.position_error_m)
+        if self.mode == ControllerMode.TRACKING:
+            slip = self.slip.update(t_ref, ref.contact, self.robot.foot_positions(q))
+            if slip is not None:
+                self._enter_safe_stance(slip, t_ref, now_s)
+                t_ref, ref = 0.0, self.reference.sample(0.0)
         if now_s - self._last_mpc_s >= self.p.mpc_period_s - 1e-9 or self._mpc is None:
             self._mpc = self.mpc.solve(self._centroidal_state(q, v), self.reference, t_ref)
             self._last_mpc_s = now_s
@@ -190,6 +227,26 @@ class LocomotionController:
         """The estimated pinocchio configuration (base xyz, quaternion xyzw, joints); None before a state."""
         return self._q
 
+    def _enter_safe_stance(self, slip: SlipEvent, t_ref: float, now_s: float) -> None:
+        """Leave the reference for the safe stance: swinging feet down where they would land, then stand."""
+        q = self._q
+        contact = self.reference.contact_at(t_ref)
+        feet = self.robot.foot_positions(q)
+        landings = {}
+        for leg in np.flatnonzero(~contact):
+            target = self.reference.next_touchdown(int(leg), t_ref)
+            landings[int(leg)] = target if target is not None else feet[leg]
+        yaw = float(pin.rpy.matrixToRpy(pin.Quaternion(q[6], *q[3:6]).matrix())[2])
+        stance = safe_stance_reference(self.robot, q[0:3], yaw, feet, landings, self.p.safe_stance_swing_s,
+                                       self.p.safe_stance_swing_height_m, CrawlParameters(stand_up_s=self.p.stand_up_s))
+        self.reference = Reference(stance, self.robot)
+        self.reference_start_s = now_s
+        self._last_mpc_s = -np.inf  # plan forces for the new reference on this tick
+        self.mode = ControllerMode.SAFE_STANCE
+        self.last_slip = slip
+        self.stop_code = StopCode.SLIPPED
+        self.stop_reason = slip.describe(self.robot.legs)
+
     def restart_watchdog(self, now_s: float) -> None:
         """Count state age from ``now_s``: after work that blocked the caller (building a reference)."""
         if self.last_state_s is not None:
@@ -205,7 +262,7 @@ class LocomotionController:
                             kp=np.full(nj, self.p.safe_stop_kp), kd=np.full(nj, self.p.safe_stop_kd))
 
     def _planned_contact(self, time_s: float) -> np.ndarray:
-        if self.mode == ControllerMode.TRACKING and self.reference is not None:
+        if self.follows_reference and self.reference is not None:
             return self.reference.contact_at(self.reference_time(time_s))
         return np.ones(4, dtype=bool)
 

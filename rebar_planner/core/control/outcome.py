@@ -23,6 +23,7 @@ class StopCode(enum.IntEnum):
     REJECTED = 8  # the goal was refused (bad trajectory, no state yet)
     INVALID_TRAJECTORY = 9  # accepted, but no reference could be built from it
     TIMEOUT = 10  # the client gave up waiting for the result (harness side)
+    SLIPPED = 11  # a stance foot slipped: the controller left the reference for its safe stance (re-plan from it)
 
     @classmethod
     def of(cls, value: int) -> StopCode:

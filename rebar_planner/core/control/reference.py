@@ -128,6 +128,11 @@ class Reference:
         out["contact"] = self.contact[kc]
         return out
 
+    def next_touchdown(self, leg: int, time_s: float) -> np.ndarray | None:
+        """Where (m) foot ``leg`` lands next after ``time_s``: its position at its next stance knot; None if none."""
+        later = np.flatnonzero((self.t > time_s) & self.contact[:, leg])
+        return None if later.size == 0 else np.asarray(self.trajectory.foot_positions[later[0], leg], dtype=float)
+
     def contact_at(self, time_s: float) -> np.ndarray:
         """Planned stance flags (4,) at ``time_s``."""
         t = min(max(float(time_s), 0.0), self.duration_s)
@@ -373,6 +378,45 @@ def stand_reference_from_state(robot: RobotModel, base_position: np.ndarray, yaw
     b = _Builder(robot, np.asarray(base_position, dtype=float), yaw_rad, np.asarray(feet, dtype=float), p.knot_dt_s)
     b.phase(p.stand_up_s, stance_base_position(robot, b.feet[-1]))
     b.phase(p.settle_s, b.bases[-1])
+    return b.trajectory()
+
+
+def safe_stance_reference(robot: RobotModel, base_position: np.ndarray, yaw_rad: float, feet: np.ndarray,
+                          landings: dict[int, np.ndarray], swing_s: float, swing_height_m: float,
+                          params: CrawlParameters | None = None) -> WholeBodyTrajectory:
+    """Four feet down, then stand: each foot of ``landings`` (leg -> m) swings there, base held; the others
+    stay where they are (a slipped foot included); then the base centres over the four feet and holds."""
+    p = params or CrawlParameters()
+    b = _Builder(robot, np.asarray(base_position, dtype=float), yaw_rad, np.asarray(feet, dtype=float), p.knot_dt_s)
+    for leg, target in sorted(landings.items()):
+        b.phase(swing_s, b.bases[-1], swing=leg, foot_to=np.asarray(target, dtype=float),
+                swing_height_m=swing_height_m)
+    b.phase(p.stand_up_s, stance_base_position(robot, b.feet[-1]))
+    b.phase(p.settle_s, b.bases[-1])
+    return b.trajectory()
+
+
+def restep_reference(robot: RobotModel, base_position: np.ndarray, yaw_rad: float, feet: np.ndarray,
+                     target_feet: np.ndarray, target_base: np.ndarray, tolerance_m: float,
+                     params: CrawlParameters | None = None) -> WholeBodyTrajectory:
+    """From where the robot stands to a plan's first stance: each foot farther than ``tolerance_m`` from its
+    target steps there in turn (the CoM first shifted over the other three), then the base moves to
+    ``target_base`` (m). What a re-plan from the feet the robot really has starts with."""
+    p = params or CrawlParameters()
+    target_feet = np.asarray(target_feet, dtype=float)
+    b = _Builder(robot, np.asarray(base_position, dtype=float), yaw_rad, np.asarray(feet, dtype=float), p.knot_dt_s)
+    height = b.bases[-1][2] - b.feet[-1][:, 2].mean()
+    for leg in range(4):
+        current = b.feet[-1]
+        if np.linalg.norm(current[leg] - target_feet[leg]) <= tolerance_m:
+            continue
+        stance = np.arange(4) != leg
+        base_xy = _support_target(current, stance, b.bases[-1][:2] + b.com_offset[:2], b.com_offset,
+                                  p.support_margin_m)
+        b.phase(p.shift_s, np.array([base_xy[0], base_xy[1], current[:, 2].mean() + height]))
+        b.phase(p.swing_s, b.bases[-1], swing=leg, foot_to=target_feet[leg],
+                swing_height_m=p.swing_height_m + max(0.0, target_feet[leg, 2] - current[leg, 2]))
+    b.phase(p.shift_s, np.asarray(target_base, dtype=float))
     return b.trajectory()
 
 
