@@ -5,11 +5,15 @@ from __future__ import annotations
 import math
 import time
 
+import numpy as np
 import pytest
 from geometry_msgs.msg import Pose2D
+from rebar_msgs_py.msg import Foothold as FootholdMsg
 from rebar_msgs_py.srv import PlanTraversal
 
-from rebar_planner.pipeline import accumulate
+from rebar_planner.core.experience_store import ExperienceKey, ExperienceStore
+from rebar_planner.core.modes import Mode, ModeFamily
+from rebar_planner.pipeline import StackOptions, accumulate, start_planning_stack
 
 OK, NO_EXPERIENCE, INVALID, NO_GRID = (PlanTraversal.Response.OK, PlanTraversal.Response.NO_EXPERIENCE,
                                       PlanTraversal.Response.INVALID_REQUEST, PlanTraversal.Response.NO_GRID)
@@ -66,3 +70,94 @@ def test_accumulation_without_to_servers_aborts_with_the_reason(planner):
     assert not summary["success"]
     assert "no SolveTransition server" in summary["message"]
     assert reports == []  # an infrastructure fault commits no trial
+
+
+# ----------------------------------------------------------------------------- re-planning from the robot's stance
+SLIP_M = {"FL": 0.04, "FR": 0.04, "RL": -0.04, "RR": -0.04}  # along each foot's bar, clear of the crossings
+NEAR_GOAL = Pose2D(x=0.6, y=0.75)  # 15 cm ahead of case 1's start: a two-transition plan keeps the test short
+FOOT_AT_FOOTHOLD_M = 0.001  # a planned foot stands this close to its requested foothold
+
+
+def slipped_start_footholds(robot, grid, shift_m: dict[str, float] = SLIP_M) -> list[FootholdMsg]:
+    """The grid start's footholds (its nominal stance on the nearest bars) moved ``shift_m[leg]`` along each bar."""
+    feet = robot.foot_positions(robot.nominal_configuration(grid.start.x, grid.start.y, grid.start.yaw))
+    footholds = []
+    for leg, foot in zip(robot.legs, feet, strict=True):
+        nearest = grid.nearest_bar_point(np.array([foot[0], foot[1], 0.0]))
+        chi = nearest.coparameter + shift_m[leg] / grid.bar(nearest.bar_id).length_m
+        footholds.append(FootholdMsg(leg=leg, bar_id=nearest.bar_id, coparameter=chi))
+    return footholds
+
+
+def wait_for_grid_without_planning(h) -> None:
+    """Wait until the contact planner has the grid, with requests it refuses (a valid one would plan)."""
+    deadline = time.monotonic() + 30.0
+    while plan(h, use_grid_poses=True, timeout=-1.0).status == NO_GRID and time.monotonic() < deadline:
+        time.sleep(0.2)
+
+
+def first_knot_feet(robot, trajectory) -> np.ndarray:
+    """Foot-sphere centres (4, 3) of a WholeBodyTrajectory message's first knot, from its configuration."""
+    q = np.concatenate([np.asarray(trajectory.base_pose[:7]), np.asarray(trajectory.joint_positions[:robot.nj])])
+    return robot.foot_positions(q)
+
+
+def test_bad_start_footholds_get_invalid_request_naming_the_field_and_leg(planner, robot, case1_grid):
+    wait_for_grid(planner)
+    good = slipped_start_footholds(robot, case1_grid)
+    nan = [FootholdMsg(leg=f.leg, bar_id=f.bar_id, coparameter=math.nan if f.leg == "RL" else f.coparameter)
+           for f in good]
+    unknown_bar = [FootholdMsg(leg=f.leg, bar_id=999 if f.leg == "FR" else f.bar_id, coparameter=f.coparameter)
+                   for f in good]
+    for footholds, named in ((nan, "RL"), (unknown_bar, "FR"), (good[:3], "FL, FR, RL, RR"),
+                             ([*good[:3], good[0]], "FL, FR, RL, RR")):
+        response = plan(planner, use_grid_poses=True, use_torso_path=False, start_footholds=footholds)
+        assert response.status == INVALID, response.message
+        assert response.message.startswith("start_footholds") and named in response.message, response.message
+    assert wait_for_grid(planner).status == NO_EXPERIENCE  # still serving
+
+
+@pytest.mark.slow
+def test_plan_from_slipped_start_footholds_starts_standing_on_them(harness, grid_file, tmp_path, robot, case1_grid):
+    """The robot's feet slipped 4 cm along their bars: /plan from those footholds plans a trajectory whose
+    first knot stands on them; the same start gets that stored plan, another start a plan of its own; a NaN
+    coparameter is refused."""
+    db = tmp_path / "experience.sqlite"
+    family = ModeFamily((("FL", 6), ("FR", 4), ("RR", 4)), "RL")  # /plan needs some experience of the grid
+    with ExperienceStore(db) as store:
+        store.record_update(ExperienceKey.of(robot.config.name, case1_grid), Mode(family, (0.9, 0.9, 0.8)),
+                            Mode(family, (0.95, 0.9, 0.8)), 1.0)
+    started = time.monotonic()
+    start_planning_stack(harness, StackOptions(grid_file("case1"), db, servers=1, start_timeout_s=300.0,
+                                               contact_planner_parameters={"server_discovery_timeout": 60.0}))
+    wait_for_grid_without_planning(harness)
+    stack_s = time.monotonic() - started
+    footholds = slipped_start_footholds(robot, case1_grid)
+    less = slipped_start_footholds(robot, case1_grid, {leg: 0.75 * shift for leg, shift in SLIP_M.items()})
+    request = {"use_grid_poses": False, "goal": NEAR_GOAL, "use_torso_path": False, "timeout": 300.0}
+    starts = [footholds, footholds, less]  # planned; the stored plan of the same start; another start: planned
+    responses, call_s = [], []
+    for start in starts:
+        started = time.monotonic()
+        responses.append(harness.call(PlanTraversal, "/plan", PlanTraversal.Request(**request, start_footholds=start),
+                                      timeout_s=330.0))
+        call_s.append(time.monotonic() - started)
+    print(f"stack up {stack_s:.1f} s; /plan calls {', '.join(f'{t:.1f}' for t in call_s)} s")
+    for start, response in zip(starts, responses, strict=True):
+        assert response.status == OK, response.message
+        assert [(f.leg, f.bar_id) for f in response.plan.start_footholds] == [(f.leg, f.bar_id) for f in start]
+        assert [f.coparameter for f in response.plan.start_footholds] == pytest.approx(
+            [f.coparameter for f in start], abs=1e-9)
+        targets = np.array([robot.foot_target_above_bar(case1_grid.point_on_bar(f.bar_id, f.coparameter),
+                                                        case1_grid.bar(f.bar_id).diameter_m) for f in start])
+        error_m = np.linalg.norm(first_knot_feet(robot, response.trajectory) - targets, axis=1)
+        assert error_m.max() < FOOT_AT_FOOTHOLD_M, error_m
+    assert [r.message.startswith("stored plan") for r in responses] == [False, True, False], \
+        [r.message for r in responses]
+
+    nan = [FootholdMsg(leg=f.leg, bar_id=f.bar_id, coparameter=math.nan if f.leg == "FL" else f.coparameter)
+           for f in footholds]
+    refused = harness.call(PlanTraversal, "/plan", PlanTraversal.Request(**request, start_footholds=nan),
+                           timeout_s=60.0)
+    assert refused.status == INVALID, refused.message
+    assert "start_footholds" in refused.message and "FL" in refused.message, refused.message

@@ -17,7 +17,7 @@ from rebar_planner.core.mode_graph import (
     heading_offset,
     to_base_frame,
 )
-from rebar_planner.core.modes import LEGS
+from rebar_planner.core.modes import FOOT_ON_BAR_GAP_M, LEGS, Foothold, footholds_under_feet, stance_yaw
 
 GRIDS = __import__("pathlib").Path(__file__).resolve().parents[1] / "config" / "grids"
 
@@ -243,3 +243,85 @@ def test_start_and_goal_poses_can_differ_from_the_grids(case1):
     with pytest.raises(ValueError, match="start pose must be finite"):
         ModeGraph(case1.grid, case1.stance, case1.reachability, start_pose=Pose2D(float("nan"), 0.0, 0.0))
 
+
+
+# ----------------------------------------------------------------------------- explicit start footholds
+SLIP_M = {"FL": 0.04, "FR": 0.04, "RL": -0.04, "RR": -0.04}  # along each foot's bar, clear of the crossings
+
+
+def slipped(graph: ModeGraph, shift_m: dict[str, float] = SLIP_M) -> tuple[Foothold, ...]:
+    """The grid start's footholds, each moved ``shift_m[leg]`` along its bar (a stance after slips)."""
+    return tuple(Foothold(f.leg, f.bar_id, f.coparameter + shift_m.get(f.leg, 0.0) / graph.grid.bar(f.bar_id).length_m)
+                 for f in graph.start_footholds)
+
+
+def moved(footholds: tuple[Foothold, ...], leg: str, **change) -> tuple[Foothold, ...]:
+    return tuple(dataclasses.replace(f, **change) if f.leg == leg else f for f in footholds)
+
+
+def test_start_footholds_are_the_start_mode_and_imply_the_start_pose(case1):
+    start = slipped(case1)
+    graph = ModeGraph(case1.grid, case1.stance, case1.reachability, case1.params,
+                      start_footholds=tuple(reversed(start)))  # any order: kept in leg order
+    assert graph.start_footholds == start
+    node = graph.start_node()
+    assert LEGS[node.swing] == graph.params.footfall_sequence[0]
+    for i, f in enumerate(start):
+        if i != node.swing:
+            assert (node.bars[i], node.chis[i]) == (f.bar_id, f.coparameter)
+    points = np.array([case1.grid.point_on_bar(f.bar_id, f.coparameter) for f in start])
+    assert graph.torso_start.xy == pytest.approx(points[:, :2].mean(axis=0), abs=1e-12)
+    assert graph.torso_start.yaw == pytest.approx(0.0, abs=1e-12)  # case 1's start faces +x
+    assert graph.successors(node).nodes, "a slipped stance still has somewhere to step"
+
+
+def test_stance_yaw_points_from_the_rear_feet_to_the_front_feet():
+    c, s = math.cos(0.3), math.sin(0.3)
+    local = np.array([[0.2, 0.1], [0.2, -0.1], [-0.2, 0.1], [-0.2, -0.1]])  # FL FR RL RR
+    assert stance_yaw(local @ np.array([[c, -s], [s, c]]).T + [1.0, 2.0]) == pytest.approx(0.3, abs=1e-12)
+
+
+@pytest.mark.parametrize(("change", "message"), [
+    (lambda f: f[:3], "one foothold for each of FL, FR, RL, RR"),
+    (lambda f: (*f[:3], dataclasses.replace(f[0], coparameter=0.5)), "got legs"),
+    (lambda f: moved(f, "FR", bar_id=999), "start foothold FR: unknown bar id 999"),
+    (lambda f: moved(f, "RL", coparameter=math.nan), "start foothold RL: coparameter nan is outside"),
+    (lambda f: moved(f, "RR", coparameter=1.2), "start foothold RR: coparameter 1.2 is outside"),
+])
+def test_malformed_start_footholds_are_rejected_naming_the_leg(case1, change, message):
+    with pytest.raises(ValueError, match=message):
+        ModeGraph(case1.grid, case1.stance, case1.reachability, case1.params,
+                  start_footholds=change(case1.start_footholds))
+
+
+def test_start_footholds_the_graph_would_not_step_on_are_rejected_naming_the_leg(case1):
+    beside_crossing = slipped(case1, {"RL": 0.03})  # its foot sphere against the cross bar above
+    obstacle = case1.grid.obstacles[0]
+    fr = case1.grid.bar(case1.start_footholds[LEGS.index("FR")].bar_id)
+    under_obstacle = moved(case1.start_footholds, "FR", coparameter=fr.closest_coparameter(obstacle.center))
+    fl = case1.start_footholds[LEGS.index("FL")]
+    too_far = moved(case1.start_footholds, "FL", bar_id=fl.bar_id + 2)  # two bars (0.3 m) out to the left
+    for footholds, message in ((beside_crossing, "start foothold RL .* from another bar"),
+                               (under_obstacle, "start foothold FR .* from an obstacle"),
+                               (too_far, "start foothold FL .* out of its leg's reach")):
+        with pytest.raises(ValueError, match=message):
+            ModeGraph(case1.grid, case1.stance, case1.reachability, case1.params, start_footholds=footholds)
+
+
+def test_measured_feet_give_the_footholds_they_stand_on(case1):
+    grid, lift_m = case1.grid, case1.stance.foot_above_bar_m
+    foot_radius_m = lift_m - 0.5 * grid.bar_diameter_m
+    start = slipped(case1)
+    up_m = np.array([0.0, 0.0, lift_m])  # foot-sphere centre above the bar axis
+    feet = np.array([grid.point_on_bar(f.bar_id, f.coparameter) + up_m for f in start])
+    footholds = footholds_under_feet(grid, feet, foot_radius_m)
+    assert [(f.leg, f.bar_id) for f in footholds] == [(f.leg, f.bar_id) for f in start]
+    assert [f.coparameter for f in footholds] == pytest.approx([f.coparameter for f in start], abs=1e-12)
+    near = feet + np.array([0.002, 0.0, 0.5 * FOOT_ON_BAR_GAP_M])  # estimate error within the tolerance: on its bar
+    assert [f.bar_id for f in footholds_under_feet(grid, near, foot_radius_m)] == [f.bar_id for f in start]
+    lifted = feet.copy()
+    lifted[LEGS.index("RR"), 2] += 0.03
+    with pytest.raises(ValueError, match=r"foot RR .* stands on no bar: the nearest, bar 4, is 30.0 mm away"):
+        footholds_under_feet(grid, lifted, foot_radius_m)
+    with pytest.raises(ValueError, match="4 finite points"):
+        footholds_under_feet(grid, feet[:3], foot_radius_m)

@@ -9,7 +9,7 @@ import pytest
 
 from rebar_planner.core.balance import polygon_centroid
 from rebar_planner.core.experience import Experience
-from rebar_planner.core.modes import Lead
+from rebar_planner.core.modes import Foothold, Lead, footholds_under_feet
 from rebar_planner.core.planning import GridPlanner, plan_from_store
 from rebar_planner.core.search import load_search_parameters
 from rebar_planner.core.to.solve import TransitionSolver
@@ -74,3 +74,47 @@ def test_executed_lead_puts_each_landed_foot_where_the_to_landed_it(planner, lea
     assert back == executed and len(coms) == len(planner.nominal_coms())
     joined = WholeBodyTrajectory.concatenate(segments)
     assert np.array_equal(trajectory.base_pose, joined.base_pose) and trajectory.segment_starts == joined.segment_starts
+
+
+SLIP_M = {"FL": 0.04, "FR": 0.04, "RL": -0.04, "RR": -0.04}  # along each foot's bar, clear of the crossings
+
+
+def slipped(planner: GridPlanner, shift_m: dict[str, float]) -> tuple[Foothold, ...]:
+    """The grid start's footholds, each moved ``shift_m[leg]`` along its bar."""
+    bar_length_m = {f.leg: planner.grid.bar(f.bar_id).length_m for f in planner.graph.start_footholds}
+    return tuple(Foothold(f.leg, f.bar_id, f.coparameter + shift_m.get(f.leg, 0.0) / bar_length_m[f.leg])
+                 for f in planner.graph.start_footholds)
+
+
+@pytest.fixture(scope="module")
+def replanner(planner):
+    """A planner from the robot's stance after its feet slipped 4 cm along their bars."""
+    return GridPlanner(planner.grid, planner.robot, planner.params, planner.reachability,
+                       start_footholds=slipped(planner, SLIP_M))
+
+
+def test_a_lead_from_start_footholds_starts_on_them_and_so_does_its_start_state(replanner):
+    start = replanner.start_footholds
+    lead = replanner.search(Experience.for_grid(replanner.grid).edge_weight, None).lead
+    assert lead.start_footholds == start
+    first = lead.modes[0]
+    assert first.family.stance == tuple((f.leg, f.bar_id) for f in start if f.leg != first.family.swing_leg)
+    assert first.coparameters == tuple(f.coparameter for f in start if f.leg != first.family.swing_leg)
+    robot = replanner.robot
+    feet = robot.foot_positions(replanner.start_state(lead)[:robot.nq])
+    targets = replanner.foot_targets(start)
+    assert max(np.linalg.norm(foot - targets[leg]) for leg, foot in zip(robot.legs, feet, strict=True)) < 1e-6
+    # The measured feet of that state give back the footholds it stands on.
+    measured = footholds_under_feet(replanner.grid, feet, robot.config.foot_radius_m)
+    assert [(f.leg, f.bar_id) for f in measured] == [(f.leg, f.bar_id) for f in start]
+    assert [f.coparameter for f in measured] == pytest.approx([f.coparameter for f in start], abs=1e-6)
+
+
+def test_a_stored_plan_answers_only_the_same_start_footholds(planner, replanner):
+    again = GridPlanner(planner.grid, planner.robot, planner.params, planner.reachability,
+                        start_footholds=tuple(reversed(replanner.start_footholds)))
+    nudged = GridPlanner(planner.grid, planner.robot, planner.params, planner.reachability,
+                         start_footholds=slipped(planner, {**SLIP_M, "RR": SLIP_M["RR"] + 0.002}))
+    assert again.plan_query(False) == replanner.plan_query(False)
+    assert len({planner.plan_query(False), replanner.plan_query(False), nudged.plan_query(False),
+                replanner.plan_query(True)}) == 4

@@ -16,6 +16,10 @@ maps the robot's nominal foot offsets onto the footholds; the base height follow
 footholds' height. The nominal CoM of a mode is the robot's nominal CoM carried by the
 placement fitted to its three stance footholds.
 
+Start: the nominal stance at the start pose snapped onto the bars, or the robot's own stance
+(``start_footholds``, e.g. after a slip), held to the slices' clearances and the reachability;
+its centroid and rear-to-front yaw then stand for the start pose.
+
 Goal test: a mode is a goal when its nominal CoM lies within ``goal_tolerance_m`` (in xy)
 of the goal CoM, the nominal CoM of the goal pose's stance snapped onto the bars.
 """
@@ -30,7 +34,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from rebar_planner.core.grid import Pose2D, RebarGrid
-from rebar_planner.core.modes import LEGS, Foothold, Mode, ModeFamily
+from rebar_planner.core.modes import LEGS, Foothold, Mode, ModeFamily, stance_footholds, stance_yaw
 from rebar_planner.core.reachability import ReachabilityModel, inside_regions
 from rebar_planner.core.robot import RobotModel
 
@@ -178,14 +182,18 @@ class ModeGraph:
     params: ModeGraphParameters = field(default_factory=ModeGraphParameters)
     start_pose: Pose2D | None = None  # torso start pose; None: the grid's
     goal_pose: Pose2D | None = None  # torso goal pose; None: the grid's
+    # The four feet's start footholds (the robot's stance), overriding start_pose; None: the start
+    # pose's nominal stance snapped onto the bars. After construction: the start footholds in use.
+    start_footholds: tuple[Foothold, ...] | None = None
 
     @classmethod
     def for_robot(cls, grid: RebarGrid, robot: RobotModel, reachability: ReachabilityModel,
                   params: ModeGraphParameters | None = None, start_pose: Pose2D | None = None,
-                  goal_pose: Pose2D | None = None) -> ModeGraph:
+                  goal_pose: Pose2D | None = None,
+                  start_footholds: tuple[Foothold, ...] | None = None) -> ModeGraph:
         """The graph of ``grid`` for ``robot`` (its nominal stance) and its fitted reachability."""
         return cls(grid, NominalStance.from_robot(robot, grid.bar_diameter_m), reachability,
-                   params or ModeGraphParameters(), start_pose, goal_pose)
+                   params or ModeGraphParameters(), start_pose, goal_pose, start_footholds)
 
     def __post_init__(self) -> None:
         self.params.validate()
@@ -204,12 +212,15 @@ class ModeGraph:
         self._data: dict[ModeNode, _NodeData] = {}
         self._pending: dict[ModeNode, tuple[tuple[np.ndarray, ...], int]] = {}  # generated, not yet looked at
         self._families: dict[tuple[int, tuple[int, ...]], ModeFamily] = {}
-        start, goal = self.start_pose or self.grid.start, self.goal_pose or self.grid.goal
+        given = None if self.start_footholds is None else self.checked_start_footholds(self.start_footholds)
+        start = self.stance_pose(given) if given is not None else self.start_pose or self.grid.start
+        goal = self.goal_pose or self.grid.goal
         for name, pose in (("start", start), ("goal", goal)):
             if not all(math.isfinite(v) for v in (pose.x, pose.y, pose.yaw)):
                 raise ValueError(f"{name} pose must be finite, got ({pose.x}, {pose.y}, {pose.yaw})")
+        self.torso_start = start  # the torso start pose: given, the grid's, or implied by the start footholds
         self._heading_arc = (start.yaw, goal.yaw)  # rad; a lead's torso yaw stays near this arc
-        self.start_footholds = self.snap_stance(start.x, start.y, start.yaw)
+        self.start_footholds = given or self.snap_stance(start.x, start.y, start.yaw)
         self.goal_footholds = self.snap_stance(goal.x, goal.y, goal.yaw)
         self.goal_com = self._com_of(self._foothold_points(self.goal_footholds), np.ones(4, dtype=bool))[0]
 
@@ -294,6 +305,38 @@ class ModeGraph:
 
     def _foothold_points(self, footholds: tuple[Foothold, ...]) -> np.ndarray:
         return np.array([self.grid.point_on_bar(f.bar_id, f.coparameter) for f in footholds])
+
+    # ------------------------------------------------------------------ explicit start footholds
+    def stance_pose(self, footholds: tuple[Foothold, ...]) -> Pose2D:
+        """The torso pose a four-foot stance implies: the feet's centroid, yawed from rear to front feet."""
+        points = self._foothold_points(stance_footholds(footholds))
+        centroid = points[:, :2].mean(axis=0)
+        return Pose2D(float(centroid[0]), float(centroid[1]), stance_yaw(points))
+
+    def checked_start_footholds(self, footholds: tuple[Foothold, ...]) -> tuple[Foothold, ...]:
+        """``footholds`` in leg order once each is a foothold the graph's own rules allow; ValueError naming the leg."""
+        ordered = stance_footholds(footholds)
+        for f in ordered:
+            if not self.grid.has_bar(f.bar_id):
+                raise ValueError(f"start foothold {f.leg}: unknown bar id {f.bar_id}")
+            if not 0.0 <= f.coparameter <= 1.0:  # also rejects NaN
+                raise ValueError(f"start foothold {f.leg}: coparameter {f.coparameter!r} is outside [0, 1]")
+        points = self._foothold_points(ordered)
+        bar_ids = np.array([f.bar_id for f in ordered])
+        p = self.params
+        for name, gap, least in (("another bar", self.bar_clearance(bar_ids, points), p.min_bar_clearance_m),
+                                 ("an obstacle", self.obstacle_clearance(points), p.min_obstacle_clearance_m)):
+            for f, gap_m in zip(ordered, gap, strict=True):
+                if gap_m < least:
+                    raise ValueError(f"start foothold {f.leg} (bar {f.bar_id}, chi {f.coparameter:.4f}): its foot "
+                                     f"is {gap_m * 1000.0:.1f} mm from {name}, less than {least * 1000.0:.1f} mm")
+        base, yaw = fit_planar_placement(points[:, :2], self.stance.foot_offsets_xy)
+        local = to_base_frame(points[:, :2], base, yaw)
+        for i, f in enumerate(ordered):
+            if not inside_regions(self._regions[i:i + 1], local[i:i + 1]):
+                raise ValueError(f"start foothold {f.leg} (bar {f.bar_id}, chi {f.coparameter:.4f}) is out of its "
+                                 "leg's reach with the torso at its nominal placement over the four footholds")
+        return ordered
 
     # ------------------------------------------------------------------ modes
     def start_node(self) -> ModeNode:

@@ -14,6 +14,7 @@ import numpy as np
 from rebar_planner.core.grid import RebarGrid
 
 LEGS: tuple[str, ...] = ("FL", "FR", "RL", "RR")
+FOOT_ON_BAR_GAP_M = 0.01  # a measured foot sphere this close to a bar's surface stands on it (estimate error)
 
 
 @dataclass(frozen=True)
@@ -82,3 +83,39 @@ class Lead:
     start_footholds: tuple[Foothold, ...]
     modes: tuple[Mode, ...]
     cost: float
+
+
+def stance_footholds(footholds: tuple[Foothold, ...] | list[Foothold]) -> tuple[Foothold, ...]:
+    """The four footholds of a stance in leg order; ValueError unless they name each leg once."""
+    legs = [f.leg for f in footholds]
+    if sorted(legs) != sorted(LEGS):
+        raise ValueError(f"a stance needs one foothold for each of {', '.join(LEGS)}, got legs {legs}")
+    return tuple(sorted(footholds, key=lambda f: LEGS.index(f.leg)))
+
+
+def stance_yaw(feet: np.ndarray) -> float:
+    """Yaw (rad) of the line from the rear feet's midpoint to the front feet's, feet (4, >=2) in leg order."""
+    feet = np.asarray(feet, dtype=float)
+    front, rear = feet[:2, :2].mean(axis=0), feet[2:, :2].mean(axis=0)
+    return float(np.arctan2(front[1] - rear[1], front[0] - rear[0]))
+
+
+def footholds_under_feet(grid: RebarGrid, feet_m: np.ndarray, foot_radius_m: float,
+                         max_gap_m: float = FOOT_ON_BAR_GAP_M) -> tuple[Foothold, ...]:
+    """Footholds of measured foot-sphere centres (4, 3), leg order: each on the bar under it, at its closest point.
+
+    The bar is ``RebarGrid.bar_under``'s; a foot whose sphere is more than ``max_gap_m`` off that
+    bar's surface stands on no bar (ValueError naming the leg and the gap): no snapping beyond it.
+    """
+    feet = np.asarray(feet_m, dtype=float)
+    if feet.shape != (len(LEGS), 3) or not np.all(np.isfinite(feet)):
+        raise ValueError(f"foot positions must be {len(LEGS)} finite points (x, y, z), got shape {feet.shape}")
+    footholds = []
+    for leg, centre in zip(LEGS, feet, strict=True):
+        bar = grid.bar(grid.bar_under(centre, foot_radius_m))
+        gap_m = abs(bar.distance_to(centre) - 0.5 * bar.diameter_m - foot_radius_m)
+        if gap_m > max_gap_m:
+            raise ValueError(f"foot {leg} at {np.round(centre, 4).tolist()} stands on no bar: the nearest, bar "
+                             f"{bar.id}, is {gap_m * 1000.0:.1f} mm away (more than {max_gap_m * 1000.0:.1f} mm)")
+        footholds.append(Foothold(leg, bar.id, bar.closest_coparameter(centre)))
+    return tuple(footholds)

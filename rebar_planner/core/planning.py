@@ -21,7 +21,7 @@ from rebar_planner.core.experience import mode_from_dict, mode_to_dict
 from rebar_planner.core.experience_store import StoredPlan
 from rebar_planner.core.grid import Pose2D, RebarGrid
 from rebar_planner.core.mode_graph import ModeGraph
-from rebar_planner.core.modes import Foothold, Lead, Mode
+from rebar_planner.core.modes import Foothold, Lead, Mode, stance_yaw
 from rebar_planner.core.projection import ProjectionParameters, project_to_contacts
 from rebar_planner.core.reachability import ReachabilityModel
 from rebar_planner.core.robot import RobotModel
@@ -43,10 +43,12 @@ class GridPlanner:
     reachability: ReachabilityModel
     start_pose: Pose2D | None = None
     goal_pose: Pose2D | None = None
+    start_footholds: tuple[Foothold, ...] | None = None  # the robot's stance to plan from, overriding start_pose
 
     def __post_init__(self) -> None:
         self.graph = ModeGraph.for_robot(self.grid, self.robot, self.reachability, self.params.mode_graph,
-                                         start_pose=self.start_pose, goal_pose=self.goal_pose)
+                                         start_pose=self.start_pose, goal_pose=self.goal_pose,
+                                         start_footholds=self.start_footholds)
         self.last_search: SearchResult | None = None
 
     def search(self, edge_weight: EdgeWeight, torso_path_xy: np.ndarray | None) -> SearchResult:
@@ -80,8 +82,7 @@ class GridPlanner:
         targets = self.foot_targets(lead.start_footholds)
         feet = np.array([targets[leg] for leg in self.robot.legs])
         base_xy = feet[:, :2].mean(axis=0)
-        front, rear = feet[:2, :2].mean(axis=0), feet[2:, :2].mean(axis=0)
-        yaw = float(np.arctan2(*(front - rear)[::-1]))
+        yaw = stance_yaw(feet)
         q0 = self.robot.nominal_configuration(base_xy[0], base_xy[1], yaw, ground_z=float(feet[:, 2].mean())
                                               - self.robot.config.foot_radius_m)
         support = np.array([targets[leg] for leg in lead.modes[0].family.stance_legs])[:, :2]
@@ -128,11 +129,18 @@ class GridPlanner:
         return Lead(lead.start_footholds, tuple(modes), lead.cost)
 
     def plan_query(self, use_torso_path: bool) -> str:
-        """Which planning request a stored plan answers: start and goal poses (mm, mrad) and torso-path use."""
-        start, goal = self.start_pose or self.grid.start, self.goal_pose or self.grid.goal
-        return json.dumps({"start": [round(start.x, 3), round(start.y, 3), round(start.yaw, 3)],
-                           "goal": [round(goal.x, 3), round(goal.y, 3), round(goal.yaw, 3)],
-                           "torso_path": bool(use_torso_path)}, sort_keys=True)
+        """Which planning request a stored plan answers: start pose (mm, mrad) or, when planned from given
+        footholds, each foot's bar and place along it (mm); goal pose and torso-path use."""
+        goal = self.goal_pose or self.grid.goal
+        query = {"goal": [round(goal.x, 3), round(goal.y, 3), round(goal.yaw, 3)], "torso_path": bool(use_torso_path)}
+        if self.start_footholds is None:
+            start = self.start_pose or self.grid.start
+            query["start"] = [round(start.x, 3), round(start.y, 3), round(start.yaw, 3)]
+        else:
+            query["start_footholds"] = [
+                [f.leg, int(f.bar_id), round(f.coparameter * self.grid.bar(f.bar_id).length_m, 3)]
+                for f in self.graph.start_footholds]
+        return json.dumps(query, sort_keys=True)
 
     def stored_plan(self, trial: Trial, use_torso_path: bool) -> StoredPlan:
         """What the experience store keeps of a trial that reached the goal (call right after its search)."""

@@ -17,6 +17,7 @@ import numpy as np
 import pinocchio as pin
 import yaml
 
+from rebar_planner.core.modes import stance_yaw
 from rebar_planner.core.robot import RobotModel
 
 
@@ -98,8 +99,7 @@ def sample_configuration(robot: RobotModel, rng: np.random.Generator, base_xyz: 
 def nominal_base_pose(robot: RobotModel, foot_targets: np.ndarray) -> tuple[np.ndarray, float]:
     """Base position (m) and yaw (rad) of the nominal stance whose feet best fit ``foot_targets`` (4, 3)."""
     feet = np.asarray(foot_targets, dtype=float)
-    front, rear = feet[:2].mean(axis=0), feet[2:].mean(axis=0)
-    yaw = float(np.arctan2(front[1] - rear[1], front[0] - rear[0]))
+    yaw = stance_yaw(feet)
     c, s = np.cos(yaw), np.sin(yaw)
     offsets = robot.nominal_foot_offsets.mean(axis=0)
     xy = feet[:, :2].mean(axis=0) - np.array([[c, -s], [s, c]]) @ offsets[:2]

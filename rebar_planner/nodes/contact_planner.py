@@ -41,13 +41,20 @@ from rebar_planner.core.accumulate import (
 from rebar_planner.core.experience import ExperienceParameters
 from rebar_planner.core.experience_store import ExperienceKey, ExperienceStore
 from rebar_planner.core.grid import GridError, Pose2D, RebarGrid
+from rebar_planner.core.modes import Foothold, stance_footholds
 from rebar_planner.core.planning import GridPlanner, StartStateError, default_experience_db, plan_from_store
 from rebar_planner.core.reachability import load_or_fit_reachability
 from rebar_planner.core.robot import RobotModel
 from rebar_planner.core.search import load_search_parameters
 from rebar_planner.core.torso import TorsoPathUnreachable, TorsoPlanner
 from rebar_planner.core.trajectory import WholeBodyTrajectory as CoreTrajectory
-from rebar_planner.nodes.conversions import MessageError, grid_from_msg, lead_to_msg, trajectory_to_msg
+from rebar_planner.nodes.conversions import (
+    MessageError,
+    foothold_from_msg,
+    grid_from_msg,
+    lead_to_msg,
+    trajectory_to_msg,
+)
 from rebar_planner.nodes.markers import foothold_markers
 from rebar_planner.nodes.qos import LATCHED, RELIABLE
 from rebar_planner.nodes.spin import run_node
@@ -66,6 +73,14 @@ def trial_report_msg(record: TrialRecord) -> TrialReport:
         to_time_max=NAN if times["max"] is None else times["max"],
         succeeded=record.succeeded, failed=record.failed, not_attempted=record.not_attempted,
         path_cost=NAN if record.path_cost is None else record.path_cost, lead_length=record.lead_length)
+
+
+def start_footholds_from_msgs(msgs, grid: RebarGrid) -> tuple[Foothold, ...]:
+    """A request's start footholds in leg order: each leg once, known bars, coparameters in [0, 1]; or MessageError."""
+    try:
+        return stance_footholds([foothold_from_msg(m, grid) for m in msgs])
+    except ValueError as exc:
+        raise MessageError(f"start_footholds: {exc}") from None
 
 
 class ContactPlannerNode(Node):
@@ -288,16 +303,20 @@ class ContactPlannerNode(Node):
     def _validate(self, request: PlanTraversal.Request, grid: RebarGrid | None) -> tuple[int, str]:
         if grid is None:
             return PlanTraversal.Response.NO_GRID, "no grid received on /rebar_grid yet"
-        numbers = [request.timeout] + ([] if request.use_grid_poses else
-                                       [request.start.x, request.start.y, request.start.theta,
-                                        request.goal.x, request.goal.y, request.goal.theta])
+        poses = [] if request.use_grid_poses else [("start", request.start), ("goal", request.goal)]
+        if request.start_footholds:
+            poses = [(name, pose) for name, pose in poses if name != "start"]  # the footholds are the start
+            try:
+                start_footholds_from_msgs(request.start_footholds, grid)
+            except MessageError as exc:
+                return PlanTraversal.Response.INVALID_REQUEST, str(exc)
+        numbers = [request.timeout] + [v for _, pose in poses for v in (pose.x, pose.y, pose.theta)]
         if not all(math.isfinite(v) for v in numbers) or request.timeout < 0.0:
             return PlanTraversal.Response.INVALID_REQUEST, f"non-finite or negative number in the request: {numbers}"
-        if not request.use_grid_poses:
-            lo, hi = grid.extent()
-            for name, pose in (("start", request.start), ("goal", request.goal)):
-                if not (lo[0] <= pose.x <= hi[0] and lo[1] <= pose.y <= hi[1]):
-                    return PlanTraversal.Response.INVALID_REQUEST, f"{name} ({pose.x}, {pose.y}) is off the mat"
+        lo, hi = grid.extent()
+        for name, pose in poses:
+            if not (lo[0] <= pose.x <= hi[0] and lo[1] <= pose.y <= hi[1]):
+                return PlanTraversal.Response.INVALID_REQUEST, f"{name} ({pose.x}, {pose.y}) is off the mat"
         return PlanTraversal.Response.OK, ""
 
     def _plan(self, request, response, grid: RebarGrid, planner: GridPlanner, torso_path, started: float):
@@ -306,10 +325,13 @@ class ContactPlannerNode(Node):
             response.status = PlanTraversal.Response.NO_EXPERIENCE
             response.message = f"no experience yet for grid '{grid.name}': run the accumulate_experience action"
             return response
-        if not request.use_grid_poses:
-            start = Pose2D(request.start.x, request.start.y, request.start.theta)
-            goal = Pose2D(request.goal.x, request.goal.y, request.goal.theta)
-            planner = GridPlanner(grid, self.robot, self.search_params, self.reachability, start, goal)
+        if request.start_footholds or not request.use_grid_poses:
+            try:
+                planner = self._request_planner(request, grid)
+            except MessageError as exc:
+                response.status, response.message = PlanTraversal.Response.INVALID_REQUEST, str(exc)
+                return response
+            start, goal = planner.graph.torso_start, planner.goal_pose or grid.goal
             torso_path = None
             if request.use_torso_path:
                 try:
@@ -354,6 +376,19 @@ class ContactPlannerNode(Node):
             return response
         response.status, response.message = PlanTraversal.Response.SOLVER_FAILURE, last
         return response
+
+    def _request_planner(self, request: PlanTraversal.Request, grid: RebarGrid) -> GridPlanner:
+        """A planner from the request's start (its footholds, else its pose) to its goal (or the grid's)."""
+        goal = None if request.use_grid_poses else Pose2D(request.goal.x, request.goal.y, request.goal.theta)
+        if not request.start_footholds:
+            start = Pose2D(request.start.x, request.start.y, request.start.theta)
+            return GridPlanner(grid, self.robot, self.search_params, self.reachability, start, goal)
+        footholds = start_footholds_from_msgs(request.start_footholds, grid)
+        try:
+            return GridPlanner(grid, self.robot, self.search_params, self.reachability, goal_pose=goal,
+                               start_footholds=footholds)
+        except ValueError as exc:  # a foothold the mode graph does not allow: near an obstacle or crossing, or reach
+            raise MessageError(f"start_footholds: {exc}") from None
 
     def _planned(self, response, grid: RebarGrid, planner: GridPlanner, trial, used_torso_path: bool):
         plan = self._publish_lead(grid, planner, used_torso_path, planner.executed_lead(trial.lead, trial.segments))
