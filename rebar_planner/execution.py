@@ -196,7 +196,7 @@ def start_execution_nodes(harness: Harness, grid_file: Path | None = None,
 
 # ----------------------------------------------------------------------------- measuring
 
-class _StateLog:
+class StateLog:
     """Every /odom and /joint_states message of the run, keyed by their (shared) sim stamp."""
 
     def __init__(self, harness: Harness) -> None:
@@ -406,7 +406,7 @@ def reset_sim(harness: Harness, on_reset: Callable[[], None] = lambda: None, tim
     return message
 
 
-def _wait_sim_time(harness: Harness, log: _StateLog, time_s: float, timeout_s: float, what: str) -> None:
+def wait_sim_time(harness: Harness, log: StateLog, time_s: float, timeout_s: float, what: str) -> None:
     try:
         harness.spin_until(lambda: log.latest_s >= time_s, timeout_s, f"sim time {time_s:.2f} s ({what})")
     except HarnessError as exc:
@@ -416,8 +416,12 @@ def _wait_sim_time(harness: Harness, log: _StateLog, time_s: float, timeout_s: f
 def execute_trajectory(harness: Harness, trajectory: WholeBodyTrajectory, grid: RebarGrid, robot: RobotModel,
                        params: ExecutionParameters | None = None,
                        on_feedback: Callable[[float, float], None] | None = None,
-                       fall_limits: FallLimits | None = None) -> ExecutionResult:
+                       fall_limits: FallLimits | None = None, from_current_state: bool = False) -> ExecutionResult:
     """Reset, hold the first knot (or stand), track ``trajectory`` to its end, stop; the nodes must be up.
+
+    ``from_current_state``: no reset and no hold; ``trajectory`` must start where the robot stands (a recovery
+    re-plan, core/control/reference.py restep_reference). A goal that ends SLIPPED leaves the controller in its
+    safe stance (not stopped), for rebar_planner/recovery.py to re-plan from.
 
     Failures of the controller (rejected goal, safe stop, fall, timeout) come back as an unsuccessful result
     with a code, the reason and whatever was measured; a node that does not answer at all raises
@@ -433,21 +437,26 @@ def execute_trajectory(harness: Harness, trajectory: WholeBodyTrajectory, grid: 
     wall_start = time.monotonic()
     duration = trajectory.duration_s
     result = ExecutionResult(False, "not started", trajectory_duration_s=duration, real_time=not p.lockstep)
-    log = _StateLog(harness)
+    log = StateLog(harness)
     client = ActionClient(harness.node, ExecuteTrajectory, EXECUTE_ACTION)
     try:
-        first_q = np.concatenate([trajectory.base_pose[0], trajectory.joint_positions[0]])
-        _set_reset_configuration(harness, first_q if p.start_at_first_knot else [], p.service_timeout_wall_s)
-        reset_sim(harness, log.clear, p.service_timeout_wall_s)
-        # The sim steps only on the controller's commands: once it has moved, the controller has a state.
-        _wait_sim_time(harness, log, p.reset_settle_s, p.service_timeout_wall_s, "after the reset")
         measured_trajectory = held_end(robot, trajectory, p.last_knot_hold_s)
-        if p.start_at_first_knot:
+        if from_current_state:
+            harness.spin_until(lambda: log.latest_s > -np.inf, p.service_timeout_wall_s, "the robot's state")
+        else:
+            first_q = np.concatenate([trajectory.base_pose[0], trajectory.joint_positions[0]])
+            _set_reset_configuration(harness, first_q if p.start_at_first_knot else [], p.service_timeout_wall_s)
+            reset_sim(harness, log.clear, p.service_timeout_wall_s)
+            # The sim steps only on the controller's commands: once it has moved, the controller has a state.
+            wait_sim_time(harness, log, p.reset_settle_s, p.service_timeout_wall_s, "after the reset")
+        if from_current_state:
+            goal_trajectory = measured_trajectory
+        elif p.start_at_first_knot:
             goal_trajectory = held_start(robot, measured_trajectory, p.first_knot_hold_s)
         else:
             goal_trajectory = measured_trajectory
             _trigger(harness, STAND_SERVICE, p.service_timeout_wall_s)
-            _wait_sim_time(harness, log, p.reset_settle_s + p.stand_settle_s, p.wall_timeout_s(p.stand_settle_s),
+            wait_sim_time(harness, log, p.reset_settle_s + p.stand_settle_s, p.wall_timeout_s(p.stand_settle_s),
                            "standing up")
         hold_s = goal_trajectory.duration_s - measured_trajectory.duration_s
 
@@ -489,7 +498,8 @@ def execute_trajectory(harness: Harness, trajectory: WholeBodyTrajectory, grid: 
             result.loop = {"ticks": int(r.ticks), "skipped_ticks": int(r.skipped_ticks),
                            "overrun_ticks": int(r.overrun_ticks), "tick_compute_p99_s": float(r.tick_compute_p99),
                            "qp_failures": int(r.qp_failures)}
-        _trigger(harness, STOP_SERVICE, p.service_timeout_wall_s)
+        if result.code != StopCode.SLIPPED:  # after a slip the controller stands on four feet: a re-plan starts there
+            _trigger(harness, STOP_SERVICE, p.service_timeout_wall_s)
         # The controller starts the reference at the last state it had: the newest stamp when a feedback
         # arrived, less its time_from_start, bounds that instant from above by at most a control period or two.
         start_s = min((seen - tff for tff, seen in latest_at), default=sent_at_s) + hold_s

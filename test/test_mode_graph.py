@@ -294,8 +294,27 @@ def test_malformed_start_footholds_are_rejected_naming_the_leg(case1, change, me
                   start_footholds=change(case1.start_footholds))
 
 
+def test_a_start_foothold_beside_a_crossing_slides_along_its_bar_clear_of_it_within_the_limit(case1):
+    beside_crossing = slipped(case1, {"RL": 0.0125})  # its foot sphere 2.7 mm from the cross bar above
+    rl = LEGS.index("RL")
+    asked = beside_crossing[rl]
+    bar = case1.grid.bar(asked.bar_id)
+    point = case1.grid.point_on_bar(asked.bar_id, asked.coparameter)[None]
+    assert case1.bar_clearance(np.array([bar.id]), point)[0] < case1.params.min_bar_clearance_m
+    graph = ModeGraph(case1.grid, case1.stance, case1.reachability, case1.params, start_footholds=beside_crossing)
+    slid = graph.start_footholds[rl]
+    assert slid.bar_id == asked.bar_id and slid != asked
+    assert abs(slid.coparameter - asked.coparameter) * bar.length_m <= case1.params.start_slide_m + 1e-12
+    point = case1.grid.point_on_bar(slid.bar_id, slid.coparameter)[None]
+    assert case1.bar_clearance(np.array([bar.id]), point)[0] >= case1.params.min_bar_clearance_m
+    assert graph.start_footholds[:rl] == beside_crossing[:rl]  # the others stay where they are
+    no_slide = dataclasses.replace(case1.params, start_slide_m=0.0005)
+    with pytest.raises(ValueError, match=r"start foothold RL .* from another bar"):
+        ModeGraph(case1.grid, case1.stance, case1.reachability, no_slide, start_footholds=beside_crossing)
+
+
 def test_start_footholds_the_graph_would_not_step_on_are_rejected_naming_the_leg(case1):
-    beside_crossing = slipped(case1, {"RL": 0.03})  # its foot sphere against the cross bar above
+    beside_crossing = slipped(case1, {"RL": 0.03})  # against the cross bar above, 19 mm from a clear point
     obstacle = case1.grid.obstacles[0]
     fr = case1.grid.bar(case1.start_footholds[LEGS.index("FR")].bar_id)
     under_obstacle = moved(case1.start_footholds, "FR", coparameter=fr.closest_coparameter(obstacle.center))
@@ -325,3 +344,17 @@ def test_measured_feet_give_the_footholds_they_stand_on(case1):
         footholds_under_feet(grid, lifted, foot_radius_m)
     with pytest.raises(ValueError, match="4 finite points"):
         footholds_under_feet(grid, feet[:3], foot_radius_m)
+
+
+def test_from_a_stance_a_slip_left_the_crawl_goes_on_with_the_first_leg_that_can_step(case1):
+    """Where a robot stood after its FR foot slid off (through the nodes): the sequence's first leg (RL) has
+    nowhere to step from there, so the crawl goes on with the next leg in footfall order that has."""
+    stance = (Foothold("FL", 20, 0.5384), Foothold("FR", 5, 0.6232), Foothold("RL", 6, 0.3886),
+              Foothold("RR", 16, 0.4779))
+    graph = ModeGraph(case1.grid, case1.stance, case1.reachability, case1.params, start_footholds=stance)
+    first = LEGS.index(case1.params.footfall_sequence[0])
+    assert not graph.successors(graph._stance_node(first)).nodes
+    node = graph.start_node()
+    assert node.swing != first and graph.successors(node).nodes
+    order = [LEGS.index(leg) for leg in case1.params.footfall_sequence]
+    assert all(not graph.successors(graph._stance_node(leg)).nodes for leg in order[:order.index(node.swing)])

@@ -27,6 +27,7 @@
       max_heading_offset_rad: 0.35 # ... and stays this close to the arc from the start yaw to the goal yaw (ours)
       min_bar_clearance_m: 0.005   # a foothold's foot sphere keeps this far from every other bar (crossings)
       min_obstacle_clearance_m: 0.003  # ... and this far from every obstacle: no footholds under one (ours)
+      start_slide_m: 0.01          # a given start foothold near a crossing slides along its bar up to this (ours)
     search:
       w_D: 0.2                     # experience distribution weight (ours: D reaches ~1 after failures)
       w_d: 1.0                     # CoM distance weight, per m

@@ -55,6 +55,9 @@ class ModeGraphParameters:
     max_heading_offset_rad: float = 0.35  # ... and stays this close to the arc from the start to the goal yaw
     min_bar_clearance_m: float = 0.005  # a foothold's foot sphere keeps this far from every other bar
     min_obstacle_clearance_m: float = 0.003  # ... and this far from every obstacle (no footholds under one)
+    # A given start foothold (the robot's stance after a slip) too close to another bar slides along its bar,
+    # at most this far, to the nearest point clear of it: the robot re-steps there (rebar_planner/recovery.py).
+    start_slide_m: float = 0.01
 
     @classmethod
     def from_dict(cls, data: dict[str, Any] | None) -> ModeGraphParameters:
@@ -75,7 +78,7 @@ class ModeGraphParameters:
             raise ValueError(f"footfall_sequence must name each of {LEGS} once, got {seq}")
         for name in ("slice_width_m", "goal_tolerance_m", "max_com_step_m", "min_foot_separation_m",
                      "min_front_rear_gap_m", "min_left_right_gap_m", "max_yaw_step_rad", "max_heading_offset_rad",
-                     "min_bar_clearance_m", "min_obstacle_clearance_m"):
+                     "min_bar_clearance_m", "min_obstacle_clearance_m", "start_slide_m"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
                 raise ValueError(f"mode_graph.{name} must be a positive number, got {value!r}")
@@ -221,6 +224,8 @@ class ModeGraph:
         self.torso_start = start  # the torso start pose: given, the grid's, or implied by the start footholds
         self._heading_arc = (start.yaw, goal.yaw)  # rad; a lead's torso yaw stays near this arc
         self.start_footholds = given or self.snap_stance(start.x, start.y, start.yaw)
+        self._given_start = given is not None
+        self._start_node: ModeNode | None = None
         self.goal_footholds = self.snap_stance(goal.x, goal.y, goal.yaw)
         self.goal_com = self._com_of(self._foothold_points(self.goal_footholds), np.ones(4, dtype=bool))[0]
 
@@ -321,6 +326,7 @@ class ModeGraph:
                 raise ValueError(f"start foothold {f.leg}: unknown bar id {f.bar_id}")
             if not 0.0 <= f.coparameter <= 1.0:  # also rejects NaN
                 raise ValueError(f"start foothold {f.leg}: coparameter {f.coparameter!r} is outside [0, 1]")
+        ordered = tuple(self._slid_clear_of_other_bars(f) for f in ordered)
         points = self._foothold_points(ordered)
         bar_ids = np.array([f.bar_id for f in ordered])
         p = self.params
@@ -338,10 +344,35 @@ class ModeGraph:
                                  "leg's reach with the torso at its nominal placement over the four footholds")
         return ordered
 
+    def _slid_clear_of_other_bars(self, foothold: Foothold) -> Foothold:
+        """``foothold``, or the nearest point of its bar within ``start_slide_m`` clear of every other bar."""
+        least = self.params.min_bar_clearance_m
+        bar = self.grid.bar(foothold.bar_id)
+        shifts = np.linspace(-self.params.start_slide_m, self.params.start_slide_m, 41) / bar.length_m
+        shifts = shifts[np.argsort(np.abs(shifts), kind="stable")]
+        chis = np.clip(foothold.coparameter + shifts, 0.0, 1.0)
+        points = np.array([self.grid.point_on_bar(bar.id, float(chi)) for chi in chis])
+        clear = self.bar_clearance(np.full(len(chis), bar.id), points) >= least
+        if clear[0] or not clear.any():
+            return foothold  # already clear, or no clear point near: the check below names it
+        return Foothold(foothold.leg, foothold.bar_id, float(chis[int(np.argmax(clear))]))
+
     # ------------------------------------------------------------------ modes
     def start_node(self) -> ModeNode:
-        """The start mode: the start footholds with the first leg of the sequence swinging."""
-        swing = LEGS.index(self.params.footfall_sequence[0])
+        """The start mode: the start footholds with the first leg of the sequence swinging. From given start
+        footholds (a stance the robot ended up in) the crawl goes on with the first leg, in footfall order
+        from the sequence's first, whose swing leads somewhere."""
+        if self._start_node is None:
+            sequence = self.params.footfall_sequence
+            candidates = [self._stance_node(LEGS.index(leg)) for leg in sequence]
+            if self._given_start:
+                self._start_node = next((n for n in candidates if self.successors(n).nodes), candidates[0])
+            else:
+                self._start_node = candidates[0]
+        return self._start_node
+
+    def _stance_node(self, swing: int) -> ModeNode:
+        """The start footholds with leg ``swing`` about to swing."""
         bars = tuple(-1 if i == swing else f.bar_id for i, f in enumerate(self.start_footholds))
         chis = tuple(-1.0 if i == swing else f.coparameter for i, f in enumerate(self.start_footholds))
         return ModeNode(swing, bars, chis)

@@ -216,7 +216,7 @@ class ControllerNode(Node):
     def _log_stop(self) -> None:
         """Say why the controller just left tracking: a fall as an error, a slip or any other stop as a warning."""
         code = self.controller.stop_code or StopCode.UNKNOWN
-        line = f"safe stop ({code.name}): {self.controller.stop_reason}"
+        line = f"left tracking ({code.name}): {self.controller.stop_reason}"
         if code == StopCode.FELL:
             self.get_logger().error(line)
         else:
