@@ -14,7 +14,10 @@ during the run on the plan's own clock (the sim clock less the start the control
   middle of the plan's middle swing phase;
 - ``forced slip``: ``/sim/slip`` on the stance foot nearest mid-stance at that swing (sliding friction x 0.05
   for 0.2 s) with a small push across that foot's bar; whether the foot slid (> 5 mm from where it stood)
-  is measured. The controller has no slip recovery today: these cells are expected to fail.
+  is measured. The controller detects the slip and stands on four feet (code SLIPPED); with ``--recover``
+  the planning stack runs too (a fresh store seeded by ``--seed-trials`` accumulation trials per grid), and
+  a cell that slipped re-plans from the footholds under the feet and goes on (rebar_planner/recovery.py):
+  it reaches the goal when the re-planned run does.
 
 The full run adds a harder level of each perturbation. Cells that share their parameter overrides (and grid)
 share one set of nodes; the sim is reset between cells. Plans of other grids (case3, generated shapes) are
@@ -22,7 +25,7 @@ added by passing their directories: a plan's grid is found by its ``grid_fingerp
 config/grids/*.yaml, or given with one ``--grid`` per plan. Prints a table, writes the matrix figure and
 every cell (JSON) into ``--out``; the last printed line is one JSON object.
 
-    .venv/bin/python bench/robustness.py [--quick] [--plans DIR ...] [--grid FILE ...] [--params PDIR]
+    .venv/bin/python bench/robustness.py [--quick] [--plans DIR ...] [--grid FILE ...] [--params PDIR] [--recover]
 """
 
 from __future__ import annotations
@@ -43,6 +46,7 @@ import yaml
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from rebar_planner import execution as ex
+from rebar_planner import pipeline
 from rebar_planner.commands import CommandError, add_params_option, checked_params_dir
 from rebar_planner.core.control.reference import held_end, held_start
 from rebar_planner.core.grid import RebarGrid, load_grid
@@ -52,6 +56,7 @@ from rebar_planner.core.to.symbolic import euler_zyx_from_quaternion
 from rebar_planner.core.trajectory import WholeBodyTrajectory
 from rebar_planner.harness import Harness, HarnessError
 from rebar_planner.paths import config_path, grid_path, node_params_file
+from rebar_planner.recovery import execute_with_recovery
 
 ROOT = Path(__file__).resolve().parents[1]
 PLANS_DIR = ROOT / "test" / "data" / "plans"
@@ -347,19 +352,47 @@ def slide_m(result: ex.ExecutionResult, leg: int, start_s: float, stance_end_s: 
 # ----------------------------------------------------------------------------- running the matrix
 
 def restart_nodes(harness: Harness, grid_file: Path, params_dir: Path, p: ex.ExecutionParameters,
-                  publishers: dict[str, Any]) -> float:
-    """Stop every node, start grid_map, sim and controller with ``params_dir``; wall seconds it took."""
+                  publishers: dict[str, Any], planning: PlanningStack | None = None) -> float:
+    """Stop the execution nodes and start sim and controller with ``params_dir`` (grid_map too, unless the
+    planning stack of ``planning`` serves this grid: it is started, and seeded, when its grid changes)."""
     started = time.monotonic()
-    for node in reversed(list(harness.processes)):
+    if planning is not None and planning.grid_file != grid_file:
+        for node in reversed(list(harness.processes)):
+            harness.stop(node)
+        planning.start(harness, grid_file)
+    for node in reversed([n for n in harness.processes if n.name in ("sim", "controller", "grid_map")
+                          and (planning is None or n.name != "grid_map")]):
         harness.stop(node)
-    ex.start_execution_nodes(harness, grid_file, p, params_dir=params_dir)
+    ex.start_execution_nodes(harness, None if planning is not None else grid_file, p, params_dir=params_dir)
     harness.spin_until(lambda: all(pub.get_subscription_count() > 0 for pub in publishers.values()),
                        NODE_MATCH_TIMEOUT_S, "the sim's push and slip subscriptions")
     return time.monotonic() - started
 
 
+@dataclass
+class PlanningStack:
+    """The planning stack for ``--recover``: one per grid, its store seeded by a short accumulation."""
+
+    store_dir: Path
+    seed_trials: int
+    grid_file: Path | None = None
+    seeded: dict[str, int] = field(default_factory=dict)  # grid file -> seed trials that reached the goal
+
+    def start(self, harness: Harness, grid_file: Path) -> None:
+        """Start grid_map, torso_planner, a to_server and the contact_planner on ``grid_file``; seed the store."""
+        db = self.store_dir / f"{grid_file.stem}.db"
+        pipeline.start_planning_stack(harness, pipeline.StackOptions(grid_file=grid_file, experience_db=db))
+        self.grid_file = grid_file
+        if str(grid_file) not in self.seeded:
+            reached: list[bool] = []
+            pipeline.accumulate(harness, self.seed_trials, seed=0, use_torso_path=False,
+                                on_report=lambda record: reached.append(bool(record["reached_goal"])))
+            self.seeded[str(grid_file)] = sum(reached)
+
+
 def run_cell(harness: Harness, case: PlanCase, condition: Condition, robot: RobotModel,
-             p: ex.ExecutionParameters, params_dir: Path, publishers: dict[str, Any], bar: Any) -> dict:
+             p: ex.ExecutionParameters, params_dir: Path, publishers: dict[str, Any], bar: Any,
+             recover: bool = False) -> dict:
     """Execute one plan under one condition; the cell's record."""
     if condition.disturbance == "push":
         disturbances, info = push_disturbance(case.trajectory, condition.push_n)
@@ -379,8 +412,18 @@ def run_cell(harness: Harness, case: PlanCase, condition: Condition, robot: Robo
     cell: dict[str, Any] = {"plan": case.name, "grid": case.grid.name, "condition": condition.name,
                             "overrides": condition.overrides, "disturbance": condition.disturbance, **info}
     try:
-        result = ex.execute_trajectory(harness, case.trajectory, case.grid, robot, p, on_feedback,
-                                       fall_limits=ex.controller_fall_limits(params_dir))
+        limits = ex.controller_fall_limits(params_dir)
+        if recover:
+            recovered = execute_with_recovery(harness, case.trajectory, case.grid, robot, p, None, on_feedback, limits)
+            result, final = recovered.first, recovered.final
+            cell.update(recovery_attempts=len(recovered.attempts), recovery_error=recovered.error,
+                        recovery=[a.to_dict() | {"result": None} for a in recovered.attempts],
+                        final_code=final.code.name, final_message=final.message,
+                        final_max_landing_lateral_error_m=(final.tracking.max_landing_lateral_error_m
+                                                           if final.tracking else None))
+        else:
+            result = final = ex.execute_trajectory(harness, case.trajectory, case.grid, robot, p, on_feedback,
+                                                   fall_limits=limits)
     except (ex.ExecutionError, HarnessError) as exc:
         cell.update(reached_goal=False, fell=False, code="NO_RESULT", message=str(exc).splitlines()[0],
                     max_landing_lateral_error_m=None, base_position_rms_m=None, wall_time_s=None, landings=0)
@@ -388,7 +431,7 @@ def run_cell(harness: Harness, case: PlanCase, condition: Condition, robot: Robo
     finally:
         clock.close()
     tracking = result.tracking
-    cell.update(reached_goal=bool(result.success and not result.fell), fell=bool(result.fell),
+    cell.update(reached_goal=bool(final.success and not final.fell), fell=bool(result.fell or final.fell),
                 code=result.code.name, message=result.message, wall_time_s=result.wall_time_s,
                 max_landing_lateral_error_m=tracking.max_landing_lateral_error_m if tracking else None,
                 base_position_rms_m=tracking.base_position_rms_m if tracking else None,
@@ -547,6 +590,10 @@ def main() -> None:
                         help="the grid of each plan, once per plan in --plans order (name or file); default: the "
                              "shipped grid matching the plan's grid_fingerprint")
     add_params_option(parser)  # the base profile, as rebar demo takes it (a directory or a profile name)
+    parser.add_argument("--recover", action="store_true",
+                        help="run the planning stack too and re-plan after a slip (rebar_planner/recovery.py)")
+    parser.add_argument("--seed-trials", type=int, default=2,
+                        help="with --recover: accumulation trials that seed each grid's fresh store (default 2)")
     parser.add_argument("--out", type=Path, default=Path("out/robustness"),
                         help="figure, cells.json and node logs (default out/robustness)")
     parser.add_argument("--cell-timeout", type=float, default=DEFAULT_CELL_TIMEOUT_S, dest="cell_timeout_s",
@@ -584,6 +631,7 @@ def main() -> None:
 
         publishers = {topic: harness.node.create_publisher(Float64MultiArray, topic, RELIABLE)
                       for topic in (PUSH_TOPIC, SLIP_TOPIC)}
+        planning = PlanningStack(Path(tmp) / "stores", args.seed_trials) if args.recover else None
         for g, ((_, grid_file), group) in enumerate(groups.items()):
             params_dir = write_condition_params(args.params_dir, group[0][1], Path(tmp) / f"params_{g}")
             need_start = True
@@ -591,12 +639,13 @@ def main() -> None:
                 bar.set_description(f"{condition.name} / {case.name}")
                 if need_start or not all(n.alive() for n in harness.processes):
                     try:
-                        node_starts_s.append(restart_nodes(harness, Path(grid_file), params_dir, p, publishers))
+                        node_starts_s.append(restart_nodes(harness, Path(grid_file), params_dir, p, publishers,
+                                                           planning))
                     except (ex.ExecutionError, HarnessError) as exc:
                         raise SystemExit(f"nodes for {condition.name!r} did not start: {str(exc).splitlines()[0]}"
                                          f" (logs in {harness.log_dir})") from None
                     need_start = False
-                cell = run_cell(harness, case, condition, robot, p, params_dir, publishers, bar)
+                cell = run_cell(harness, case, condition, robot, p, params_dir, publishers, bar, args.recover)
                 need_start = cell["code"] in ("NO_RESULT", "TIMEOUT", "REJECTED")  # fresh nodes for the next
                 cells.append(cell)
                 bar.update()
@@ -613,7 +662,8 @@ def main() -> None:
     record = {
         "bench": "robustness", "profile": profile, "params_dir": str(args.params_dir) if args.params_dir else None,
         "quick": bool(args.quick), "cells": len(cells), "plans": [c.name for c in cases],
-        "success_rate": _rate(no_slip), "slip_recovery_rate": _rate(slips),
+        "recover": bool(args.recover), "success_rate": _rate(no_slip), "slip_recovery_rate": _rate(slips),
+        "slipped_cells": sum(c.get("code") == "SLIPPED" for c in cells),
         "slip_slid_rate": sum(bool(c.get("slid")) for c in slips) / len(slips) if slips else None,
         "falls": sum(c["fell"] for c in cells),
         "per_condition_success_rate": {name: s["success_rate"] for name, s in summary.items()},
