@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import math
+import sys
+import threading
 import time
+from pathlib import Path
 
 import pytest
 from geometry_msgs.msg import Pose2D
@@ -66,3 +69,83 @@ def test_accumulation_without_to_servers_aborts_with_the_reason(planner):
     assert not summary["success"]
     assert "no SolveTransition server" in summary["message"]
     assert reports == []  # an infrastructure fault commits no trial
+
+
+# ------------------------------------------------------------------ issue #21: every request gets an answer
+
+FAKE_TO_SERVER = Path(__file__).parent / "support" / "fake_to_server.py"
+
+
+@pytest.fixture
+def stack_with_a_stored_plan(harness, grid_file, tmp_path):
+    """grid_map, torso_planner, a fake TO server (0.2 s a transition) and a contact planner whose store holds
+    a case1 plan between the grid's start and goal (test/support/stored_plan.py)."""
+    from rebar_planner.core.grid import load_grid
+    from test.support.stored_plan import seed_store
+
+    db = tmp_path / "exp.sqlite"
+    seed_store(db, load_grid(grid_file("case1")))
+    harness.start("grid_map", parameters={"grid_file": str(grid_file("case1"))}, ready_service="/grid_map/load_grid")
+    harness.start("torso_planner", ready_topic="/torso_path")
+    service = "/fake_to/solve_transition"
+    harness.start_command([sys.executable, str(FAKE_TO_SERVER), service, "--delay-s", "0.2"], "fake_to",
+                          ready_service=service, timeout_s=60.0)
+    harness.start("contact_planner", parameters={"experience_db": str(db)}, ready_service="/plan", timeout_s=120.0)
+    wait_for_grid(harness)
+    return harness
+
+
+def lookup(i: int) -> PlanTraversal.Request:
+    return PlanTraversal.Request(use_grid_poses=True, use_torso_path=True)
+
+
+def replan(i: int) -> PlanTraversal.Request:
+    """Poses no stored plan answers: only a re-plan can."""
+    return PlanTraversal.Request(use_grid_poses=False, start=Pose2D(x=0.45, y=0.75), goal=Pose2D(x=1.5, y=0.75),
+                                 use_torso_path=False, timeout=30.0)
+
+
+@pytest.mark.slow
+def test_a_burst_of_lookups_during_an_accumulation_is_answered_and_a_replan_gets_busy(stack_with_a_stored_plan):
+    from test.support.burst import BurstClient
+
+    h = stack_with_a_stored_plan
+    running, stop = threading.Event(), threading.Event()
+    summary: dict = {}
+
+    def accumulation() -> None:
+        summary.update(accumulate(h, trials=100, seed=0, use_torso_path=True, on_report=lambda r: running.set(),
+                                  timeout_s=240.0, stop_when=lambda records: stop.is_set()))
+
+    worker = threading.Thread(target=accumulation)
+    worker.start()
+    try:
+        assert running.wait(120.0), "no trial report from the accumulation"
+        with BurstClient(h.domain_id, PlanTraversal, "/plan", clients=5, threads=2) as client:
+            client.wait_ready()
+            lookups = client.burst(50, lookup, timeout_s=60.0)
+            busy = client.burst(1, replan, timeout_s=60.0)
+    finally:
+        stop.set()
+        worker.join(240.0)
+    assert lookups.answered_fraction == 1.0, lookups.by_status()
+    assert lookups.by_status() == {"OK": 50}, lookups.by_status()  # served beside the accumulation, not BUSY
+    assert lookups.latency_s(99) < 5.0, lookups.latency_s(99)  # bench/load.py measures the 0.5 s goal
+    assert busy.by_status() == {"BUSY": 1}
+    assert busy.latency_s(100) < 2.0, busy.latency_s(100)  # at once, not after the accumulation
+    assert summary["trials_completed"] >= 1 and not summary["stopped_by_time_budget"], summary
+
+
+@pytest.mark.slow
+def test_a_replan_while_another_replan_runs_is_answered_busy_at_once(stack_with_a_stored_plan):
+    from test.support.burst import BurstClient
+
+    h = stack_with_a_stored_plan
+    with BurstClient(h.domain_id, PlanTraversal, "/plan", clients=2, threads=2) as client:
+        client.wait_ready()
+        result = client.burst(10, replan, timeout_s=90.0)
+    statuses = result.by_status()
+    assert result.answered_fraction == 1.0, statuses
+    assert statuses.get("BUSY", 0) >= 8, statuses  # one (or two, if the first ends early) ran, the rest got BUSY
+    busy_p100 = result.latency_s(100, status=PlanTraversal.Response.BUSY)
+    assert busy_p100 < 5.0, busy_p100

@@ -284,3 +284,49 @@ def test_threads_and_a_second_connection_share_the_store(tmp_path, grid):
         for t in threads:
             t.join()
         assert len(store.updates(key)) == len(other.updates(key)) == 40
+
+
+def test_lookups_read_while_a_write_transaction_is_open_and_from_many_threads(tmp_path, grid):
+    """Issue #21: reads go through each thread's read-only connection (WAL), never behind the writer's lock."""
+    rng = np.random.default_rng(3)
+    key = ExperienceKey.of("go1", grid)
+    with ExperienceStore(tmp_path / "exp.db") as store:
+        store.record_trial(key, "run", {"index": 0}, [attempt(rng)], StoredPlan("q", 2.0, {"modes": []}, b"npz"))
+        row = store.best_plan_id(key, "q")
+        assert row is not None and store.best_plan(key, "q").id == row
+        assert store.has_experience(key) and not store.has_experience(ExperienceKey("go1", "another grid"))
+        in_transaction, release = threading.Event(), threading.Event()
+
+        def hold_the_writer() -> None:  # a trial's commit that takes its time
+            with store._transaction() as db:
+                store._insert_update(db, key, *attempt(rng), "run", 1)
+                in_transaction.set()
+                release.wait(10.0)
+
+        writer = threading.Thread(target=hold_the_writer)
+        writer.start()
+        assert in_transaction.wait(10.0)
+        answers: list = []
+        errors: list = []
+
+        def look_up() -> None:
+            try:
+                for _ in range(20):
+                    answers.append((store.best_plan(key, "q").cost, len(store.update_ids(key))))
+            except Exception as exc:
+                errors.append(exc)
+
+        readers = [threading.Thread(target=look_up) for _ in range(8)]
+        for t in readers:
+            t.start()
+        for t in readers:
+            t.join(5.0)
+        still_reading = any(t.is_alive() for t in readers)
+        release.set()
+        writer.join(10.0)
+        assert not still_reading, "a lookup waited for the open write transaction"
+        assert errors == []
+        assert answers == [(2.0, 1)] * 160  # the last commit, not the open transaction's row
+        assert len(store.update_ids(key)) == 2  # committed now, and visible to this thread's reader
+    with pytest.raises(sqlite3.ProgrammingError):
+        store.best_plan(key, "q")  # closed: every reader too

@@ -92,3 +92,17 @@ def test_stop_codes_equal_the_execute_trajectory_result_constants():
                  if name.isupper() and isinstance(value, int)}
     assert constants == {code.name: code.value for code in StopCode}
     assert ExecuteTrajectory.Result().code == StopCode.UNKNOWN  # an unfilled result claims nothing
+
+
+@pytest.mark.parametrize("srv, status_type", [("PlanTraversal", "PlanStatus"), ("SolveTransition", "TransitionStatus")])
+def test_planning_statuses_equal_the_service_response_constants(srv, status_type):
+    import rebar_planner.core.status as status
+
+    response = getattr(rebar_msgs_py.srv, srv).Response
+    enum_type = getattr(status, status_type)
+    constants = {name: value for name, value in inspect.getmembers(response)
+                 if name.isupper() and isinstance(value, int)}
+    assert constants == {code.name: code.value for code in enum_type}
+    assert response().status == enum_type.OK  # an unfilled response's status is 0
+    assert enum_type.of(255) == enum_type.SOLVER_FAILURE  # a newer interface's code is no success
+    assert enum_type.BUSY.name == "BUSY"

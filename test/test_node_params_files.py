@@ -204,3 +204,17 @@ def test_a_profile_names_only_parameters_its_nodes_have(profile):
         assert installed.is_file(), f"{path.name}: no node has this parameter file"
         unknown = _parameter_names(path) - _parameter_names(installed)
         assert not unknown, f"{profile}/{path.name} names parameters its node does not have: {sorted(unknown)}"
+
+
+def test_the_load_parameters_in_the_yaml_files_are_the_code_defaults():
+    """Issue #21: queue depths and retry backoff have their defaults in one place, listed as they are."""
+    from rebar_planner.nodes.qos import SERVICE_QUEUE_DEPTH
+    from rebar_planner.nodes.transition_pool import RETRY_BACKOFF_MAX_S, RETRY_BACKOFF_S
+
+    def parameters(executable: str) -> dict:
+        return yaml.safe_load(config_path("params", f"{executable}.yaml").read_text())["/**"]["ros__parameters"]
+
+    planner, server = parameters("contact_planner"), parameters("to_server")
+    assert planner["service_queue_depth"] == server["service_queue_depth"] == SERVICE_QUEUE_DEPTH
+    assert planner["transition_retry_backoff_s"] == RETRY_BACKOFF_S
+    assert planner["transition_retry_backoff_max_s"] == RETRY_BACKOFF_MAX_S

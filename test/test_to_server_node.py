@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -101,3 +102,41 @@ def test_two_servers_solve_and_reject_bad_requests(servers):
         assert math.isinf(response.cost)
     assert all(p.alive() for p in h.processes)
     h.node.destroy_publisher(publisher)
+
+
+@pytest.mark.slow
+def test_a_busy_server_answers_busy_at_once_and_then_solves(servers):
+    """Issue #21: while one transition is solved, every other request is answered BUSY, none queued or lost."""
+    from rebar_msgs_py.srv import SolveTransition
+
+    from rebar_planner.core.grid import load_grid
+    from rebar_planner.core.robot import RobotModel
+    from rebar_planner.core.status import TransitionStatus
+    from rebar_planner.core.to.example_lead import straight_lead
+    from test.support.burst import BurstClient
+
+    h = servers
+    robot = RobotModel.from_yaml()
+    grid = load_grid(REPO / "config" / "grids" / "case1.yaml")
+    publisher = publish_grid(h, grid)
+    source, destination = straight_lead(robot, grid, 1).modes[:2]
+    request = request_for(grid, source, destination)
+    deadline = time.monotonic() + 60.0
+    while _grid_missing(h, request) and time.monotonic() < deadline:  # the latched grid may come a moment later
+        h.spin_once(0.1)
+    with BurstClient(h.domain_id, SolveTransition, "/to_a/solve_transition", clients=2, threads=2) as burst:
+        burst.wait_ready()
+        result = burst.burst(31, lambda i: request, timeout_s=120.0)
+    statuses = [TransitionStatus(s) for s in result.statuses]
+    assert result.answered_fraction == 1.0, result.by_status()
+    assert statuses.count(TransitionStatus.OK) >= 1 and statuses.count(TransitionStatus.BUSY) >= 25, statuses
+    solved_s = result.latency_s(50, status=TransitionStatus.OK)
+    assert result.latency_s(100, status=TransitionStatus.BUSY) < solved_s  # BUSY at once, not after the solve
+    assert all(p.alive() for p in h.processes)
+    h.node.destroy_publisher(publisher)
+
+
+def _grid_missing(h, request) -> bool:
+    from rebar_msgs_py.srv import SolveTransition
+
+    return "no grid received" in h.call(SolveTransition, "/to_a/solve_transition", request, timeout_s=120.0).message

@@ -12,5 +12,8 @@
     reuse_stored_plans: true      # answer with the best plan a trial took to the same goal; false: always re-plan
     solver: ""                    # TO method asked of the servers: sqp, ipopt, fatrop; "" = theirs
     server_discovery_timeout: 30.0  # s to wait for a SolveTransition server
-    transition_timeout: 300.0     # s, one SolveTransition call
+    transition_timeout: 300.0     # s, one SolveTransition call (BUSY answers and lost servers are retried within it)
+    transition_retry_backoff_s: 0.1     # s, first wait when every TO server answered BUSY
+    transition_retry_backoff_max_s: 2.0 # s, the waits double up to this
+    service_queue_depth: 1000     # requests (and answers) /plan and /accumulate_experience keep: a burst is not dropped
     input_timeout: 10.0           # s a request waits for a grid or torso path still on its way

@@ -4,6 +4,7 @@
   ros__parameters:
     service_name: solve_transition   # relative: remap or set per process (several may run)
     robot_file: ""                   # empty: config/robot/go1.yaml
+    service_queue_depth: 1000        # requests (and answers) kept; one is solved at a time, the others answered BUSY
     solver: ipopt                    # sqp | ipopt | fatrop
     hessian: exact                   # exact | gauss-newton (drops constraint curvature: stalls on hard steps)
     horizon_s: 0.5                   # T

@@ -33,6 +33,7 @@ from rebar_planner.core.experience import Experience, read_ros_parameters
 from rebar_planner.core.experience_store import ExperienceKey, ExperienceStore, StoredPlan
 from rebar_planner.core.grid import RebarGrid
 from rebar_planner.core.modes import Lead, Mode, ModeFamily
+from rebar_planner.core.status import TransitionStatus
 from rebar_planner.core.trajectory import WholeBodyTrajectory
 
 EdgeWeight = Callable[[ModeFamily, ModeFamily, np.ndarray, np.ndarray], np.ndarray]
@@ -48,6 +49,13 @@ class TransitionOutcome:
     final_state: Any = None  # the next transition's initial state
     trajectory: WholeBodyTrajectory | None = None
     message: str = ""
+    status: TransitionStatus | None = None  # the server's typed answer; None: OK on success, else SOLVER_FAILURE
+
+    def __post_init__(self) -> None:
+        if self.status is None:
+            object.__setattr__(self, "status", TransitionStatus.OK if self.success else TransitionStatus.SOLVER_FAILURE)
+        else:
+            object.__setattr__(self, "status", TransitionStatus.of(self.status))
 
 
 class LeadSearch(Protocol):

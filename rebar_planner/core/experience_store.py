@@ -10,6 +10,10 @@ keep its plan (the lead and its whole-body trajectory) in the same transaction, 
 planning request answers with it instead of solving every transition again. The database runs in WAL mode
 with one transaction per update (or per trial with its updates): a crash loses nothing
 that was committed.
+
+A store is thread-safe: writes go through one connection under a lock, reads through a
+read-only connection of the reading thread's own, so that lookups run concurrently with each
+other and with a writer (WAL lets readers see the last commit while a transaction is open).
 """
 
 from __future__ import annotations
@@ -24,7 +28,7 @@ import time
 import uuid
 from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -131,6 +135,7 @@ class StoredPlan:
     trajectory: bytes  # WholeBodyTrajectory.save_npz bytes
     run: str = ""
     trial_index: int = -1
+    id: int = field(default=-1, compare=False)  # its row in the store (-1: not stored yet)
 
 
 class ExperienceStore:
@@ -140,9 +145,15 @@ class ExperienceStore:
         if synchronous.upper() not in ("NORMAL", "FULL", "EXTRA"):
             raise ValueError(f"synchronous must be NORMAL, FULL or EXTRA, got {synchronous!r}")
         self.path = Path(path)
-        # One connection, shared by the caller's threads (a ROS executor's, say) under a lock.
+        self._busy_timeout_s = busy_timeout_s
+        # The writer: one connection, shared by the caller's threads (a ROS executor's, say) under a lock.
         self._db = sqlite3.connect(self.path, timeout=busy_timeout_s, isolation_level=None, check_same_thread=False)
         self._lock = threading.RLock()
+        # The readers: one read-only connection per reading thread, opened on its first read.
+        self._local = threading.local()
+        self._readers: list[sqlite3.Connection] = []
+        self._readers_lock = threading.Lock()
+        self._closed = False
         try:
             self._db.execute("PRAGMA journal_mode=WAL")
             self._db.execute(f"PRAGMA synchronous={synchronous.upper()}")
@@ -159,6 +170,12 @@ class ExperienceStore:
         self.close()
 
     def close(self) -> None:
+        """Close the writer and every thread's reader."""
+        with self._readers_lock:
+            self._closed = True
+            readers, self._readers = self._readers, []
+        for reader in readers:
+            reader.close()
         self._db.close()
 
     @contextmanager
@@ -166,16 +183,36 @@ class ExperienceStore:
         """One transaction: IMMEDIATE takes the write lock at once; DEFERRED gives a read snapshot."""
         with self._lock:
             self._db.execute(f"BEGIN {mode}")
+            self._local.in_transaction = True
             try:
                 yield self._db
             except BaseException:
                 self._db.execute("ROLLBACK")
                 raise
+            finally:
+                self._local.in_transaction = False
             self._db.execute("COMMIT")
 
     def _query(self, sql: str, parameters: tuple = ()) -> list[tuple]:
-        with self._lock:
+        """Rows of a read: in this thread's open transaction if there is one, else on its read-only connection."""
+        if getattr(self._local, "in_transaction", False):
             return self._db.execute(sql, parameters).fetchall()
+        return self._reader().execute(sql, parameters).fetchall()
+
+    def _reader(self) -> sqlite3.Connection:
+        """This thread's read-only connection (WAL: it never waits for the writer, nor the writer for it)."""
+        reader = getattr(self._local, "reader", None)
+        if reader is None:
+            uri = f"{self.path.resolve().as_uri()}?mode=ro"
+            reader = sqlite3.connect(uri, uri=True, timeout=self._busy_timeout_s, isolation_level=None,
+                                     check_same_thread=False)
+            with self._readers_lock:
+                if self._closed:
+                    reader.close()
+                    raise sqlite3.ProgrammingError("Cannot operate on a closed database.")
+                self._readers.append(reader)
+            self._local.reader = reader
+        return reader
 
     def _migrate(self) -> None:
         self._db.executescript("BEGIN IMMEDIATE;" + _SCHEMA + "COMMIT;")  # executescript commits by itself
@@ -284,15 +321,26 @@ class ExperienceStore:
                                 "ORDER BY trial_index", (key.robot, key.grid, run))
         return [json.loads(r[0]) for r in rows]
 
+    def has_experience(self, key: ExperienceKey) -> bool:
+        """Whether any attempt of this robot on this grid is stored (one indexed row, not the whole list)."""
+        return bool(self._query("SELECT EXISTS (SELECT 1 FROM updates WHERE robot = ? AND grid = ?)",
+                                (key.robot, key.grid))[0][0])
+
+    def best_plan_id(self, key: ExperienceKey, query: str) -> int | None:
+        """The row id of ``best_plan(key, query)`` without reading the plan (None: there is none)."""
+        rows = self._query("SELECT id FROM plans WHERE robot = ? AND grid = ? AND query = ? ORDER BY cost, id LIMIT 1",
+                           (key.robot, key.grid, query))
+        return int(rows[0][0]) if rows else None
+
     def best_plan(self, key: ExperienceKey, query: str) -> StoredPlan | None:
         """The lowest-cost stored plan that answers ``query`` (None: no trial has reached that goal)."""
-        rows = self._query("SELECT query, cost, lead, trajectory, run, trial_index FROM plans "
+        rows = self._query("SELECT query, cost, lead, trajectory, run, trial_index, id FROM plans "
                            "WHERE robot = ? AND grid = ? AND query = ? ORDER BY cost, id LIMIT 1",
                            (key.robot, key.grid, query))
         if not rows:
             return None
-        q, cost, lead, trajectory, run, index = rows[0]
-        return StoredPlan(q, float(cost), json.loads(lead), bytes(trajectory), run, int(index))
+        q, cost, lead, trajectory, run, index, row = rows[0]
+        return StoredPlan(q, float(cost), json.loads(lead), bytes(trajectory), run, int(index), int(row))
 
     def next_trial_index(self, key: ExperienceKey, run: str) -> int:
         """The index a resumed run continues at: one past the last committed trial (0 for a new run)."""

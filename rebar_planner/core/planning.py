@@ -129,10 +129,7 @@ class GridPlanner:
 
     def plan_query(self, use_torso_path: bool) -> str:
         """Which planning request a stored plan answers: start and goal poses (mm, mrad) and torso-path use."""
-        start, goal = self.start_pose or self.grid.start, self.goal_pose or self.grid.goal
-        return json.dumps({"start": [round(start.x, 3), round(start.y, 3), round(start.yaw, 3)],
-                           "goal": [round(goal.x, 3), round(goal.y, 3), round(goal.yaw, 3)],
-                           "torso_path": bool(use_torso_path)}, sort_keys=True)
+        return plan_query(self.start_pose or self.grid.start, self.goal_pose or self.grid.goal, use_torso_path)
 
     def stored_plan(self, trial: Trial, use_torso_path: bool) -> StoredPlan:
         """What the experience store keeps of a trial that reached the goal (call right after its search)."""
@@ -157,6 +154,13 @@ class GridPlanner:
                                                              strict=True)))
             return solve(aligned_source, aligned_destination, state)
         return solve_aligned
+
+
+def plan_query(start: Pose2D, goal: Pose2D, use_torso_path: bool) -> str:
+    """The stored-plan query of a request from ``start`` to ``goal`` (poses rounded to mm, mrad), without a planner."""
+    return json.dumps({"start": [round(start.x, 3), round(start.y, 3), round(start.yaw, 3)],
+                       "goal": [round(goal.x, 3), round(goal.y, 3), round(goal.yaw, 3)],
+                       "torso_path": bool(use_torso_path)}, sort_keys=True)
 
 
 def default_experience_db() -> Path:

@@ -9,6 +9,11 @@ a planned trajectory on ``/whole_body_trajectory`` (all latched) and each trial 
 lives in an SQLite store that survives restarts and crashes; a trial that reaches the goal
 keeps its plan there, and ``/plan`` answers with the best one for the same request (or
 re-plans when there is none, or with ``reuse_stored_plans`` false).
+
+Every request gets an answer: the services and the action keep ``service_queue_depth``
+requests, stored-plan lookups run concurrently with each other and with a running
+accumulation or re-plan (their own read-only store connections), and a request that needs
+the planner while another job holds it is answered BUSY at once.
 """
 
 from __future__ import annotations
@@ -16,6 +21,8 @@ from __future__ import annotations
 import math
 import threading
 import time
+from collections import OrderedDict
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -41,20 +48,44 @@ from rebar_planner.core.accumulate import (
 from rebar_planner.core.experience import ExperienceParameters
 from rebar_planner.core.experience_store import ExperienceKey, ExperienceStore
 from rebar_planner.core.grid import GridError, Pose2D, RebarGrid
-from rebar_planner.core.planning import GridPlanner, StartStateError, default_experience_db, plan_from_store
+from rebar_planner.core.planning import (
+    GridPlanner,
+    StartStateError,
+    default_experience_db,
+    plan_from_store,
+    plan_query,
+)
 from rebar_planner.core.reachability import load_or_fit_reachability
 from rebar_planner.core.robot import RobotModel
 from rebar_planner.core.search import load_search_parameters
+from rebar_planner.core.status import PlanStatus
 from rebar_planner.core.torso import TorsoPathUnreachable, TorsoPlanner
 from rebar_planner.core.trajectory import WholeBodyTrajectory as CoreTrajectory
 from rebar_planner.nodes.conversions import MessageError, grid_from_msg, lead_to_msg, trajectory_to_msg
 from rebar_planner.nodes.markers import foothold_markers
-from rebar_planner.nodes.qos import LATCHED, RELIABLE
+from rebar_planner.nodes.qos import LATCHED, RELIABLE, SERVICE_QUEUE_DEPTH, action_qos, service_qos
 from rebar_planner.nodes.spin import run_node
-from rebar_planner.nodes.transition_pool import NoTransitionServer, TransitionClientPool
+from rebar_planner.nodes.transition_pool import (
+    RETRY_BACKOFF_MAX_S,
+    RETRY_BACKOFF_S,
+    NoTransitionServer,
+    TransitionClientPool,
+)
 from rebar_planner.paths import config_path
 
 NAN = float("nan")
+STORED_ANSWERS_KEPT = 16  # converted stored plans kept for lookups (about 1 MB each), least recently used dropped
+BUSY_MESSAGE = "another planning job (an accumulation or a re-plan) is running: retry later; stored plans are served"
+
+
+@dataclass(frozen=True)
+class _StoredAnswer:
+    """A stored plan converted once for every lookup that asks for it: its messages and the answer's text."""
+
+    identity: tuple[str, str, int]  # grid fingerprint, query, plan row
+    plan: ContactPlan
+    trajectory: WholeBodyTrajectory
+    message: str
 
 
 def trial_report_msg(record: TrialRecord) -> TrialReport:
@@ -89,7 +120,10 @@ class ContactPlannerNode(Node):
         p("reuse_stored_plans", True)
         p("solver", "")  # TO method requested from the servers; "" = theirs
         p("server_discovery_timeout", 30.0)  # s
-        p("transition_timeout", 300.0)  # s, one SolveTransition call
+        p("transition_timeout", 300.0)  # s, one SolveTransition call (BUSY answers and lost servers retried within)
+        p("transition_retry_backoff_s", RETRY_BACKOFF_S)  # first wait when every TO server answered BUSY
+        p("transition_retry_backoff_max_s", RETRY_BACKOFF_MAX_S)  # the waits double up to this
+        p("service_queue_depth", SERVICE_QUEUE_DEPTH)  # requests (and answers) /plan and the action keep
         p("input_timeout", 10.0)  # s a request waits for a grid or torso path still on its way
         value = lambda name: self.get_parameter(name).value  # noqa: E731
 
@@ -104,14 +138,21 @@ class ContactPlannerNode(Node):
         self.cost_max = AccumulateParameters.from_yaml(experience_file).cost_max  # J_max
         db = Path(value("experience_db")).expanduser() if value("experience_db") else default_experience_db()
         db.parent.mkdir(parents=True, exist_ok=True)
-        self.store = ExperienceStore(db)
+        self.store = ExperienceStore(db)  # thread-safe: lookups read on their own read-only connections
+        queue = service_qos(value("service_queue_depth"))
         self.pool = TransitionClientPool(self, value("server_discovery_timeout"), value("transition_timeout"),
-                                         value("solver"))
+                                         value("solver"), value("transition_retry_backoff_s"),
+                                         value("transition_retry_backoff_max_s"), queue)
         self._grid: RebarGrid | None = None
+        self._grid_key: ExperienceKey | None = None  # the grid's experience key (its fingerprint takes a ms)
         self._planner: GridPlanner | None = None
         self._torso_path: np.ndarray | None = None
         self._state_lock = threading.Lock()
         self._job_lock = threading.Lock()
+        self._answers: OrderedDict[tuple[str, str], _StoredAnswer] = OrderedDict()  # (grid, query) -> best plan
+        self._answers_lock = threading.Lock()
+        self._publish_lock = threading.Lock()
+        self._latched: tuple[str, str, int] | None = None  # the stored plan /contact_plan holds now, if one
 
         inputs = MutuallyExclusiveCallbackGroup()
         jobs = ReentrantCallbackGroup()
@@ -121,10 +162,10 @@ class ContactPlannerNode(Node):
         self._markers_pub = self.create_publisher(MarkerArray, "/contact_plan/markers", LATCHED)
         self._trajectory_pub = self.create_publisher(WholeBodyTrajectory, "/whole_body_trajectory", LATCHED)
         self._report_pub = self.create_publisher(TrialReport, "/trial_report", RELIABLE)
-        self.create_service(PlanTraversal, "/plan", self._on_plan, callback_group=jobs)
+        self.create_service(PlanTraversal, "/plan", self._on_plan, qos_profile=queue, callback_group=jobs)
         self._action = ActionServer(self, AccumulateExperience, "/accumulate_experience", self._on_accumulate,
                                     goal_callback=self._accept_goal, cancel_callback=lambda _: CancelResponse.ACCEPT,
-                                    callback_group=jobs)
+                                    callback_group=jobs, **action_qos(value("service_queue_depth")))
 
     # ------------------------------------------------------------------ inputs
 
@@ -139,12 +180,20 @@ class ContactPlannerNode(Node):
             if self._grid is not None and self._grid.fingerprint() != grid.fingerprint():
                 self._torso_path = None  # the old grid's; the torso planner sends the new one
             self._grid, self._planner = grid, planner
+            self._grid_key = ExperienceKey.of(self.robot.config.name, grid)
         self.get_logger().info(f"grid '{grid.name}' ({grid.fingerprint()[:12]}): mode graph ready")
 
     def _on_torso_path(self, msg: PathMsg) -> None:
         xy = np.array([[p.pose.position.x, p.pose.position.y] for p in msg.poses])
         with self._state_lock:
             self._torso_path = xy if len(xy) >= 2 else None
+
+    def _experience_key(self, grid: RebarGrid) -> ExperienceKey:
+        """Whose experience a request on ``grid`` reads: this robot's on that grid."""
+        with self._state_lock:
+            if grid is self._grid and self._grid_key is not None:
+                return self._grid_key
+        return ExperienceKey.of(self.robot.config.name, grid)
 
     def _snapshot(self, need_torso_path: bool = False) -> tuple[RebarGrid | None, GridPlanner | None,
                                                                 np.ndarray | None]:
@@ -207,8 +256,10 @@ class ContactPlannerNode(Node):
     def _publish_plan(self, msg: ContactPlan, grid: RebarGrid) -> ContactPlan:
         """Stamp ``msg`` and publish it on /contact_plan (latched) with its markers."""
         msg.header.stamp = self.get_clock().now().to_msg()
-        self._plan_pub.publish(msg)
-        self._markers_pub.publish(foothold_markers(msg, grid.frame_id))
+        with self._publish_lock:
+            self._latched = None
+            self._plan_pub.publish(msg)
+            self._markers_pub.publish(foothold_markers(msg, grid.frame_id))
         return msg
 
     # ------------------------------------------------------------------ accumulate action
@@ -271,41 +322,106 @@ class ContactPlannerNode(Node):
     # ------------------------------------------------------------------ plan service
 
     def _on_plan(self, request: PlanTraversal.Request, response: PlanTraversal.Response) -> PlanTraversal.Response:
+        """Answer from the store when it holds a plan, else re-plan, or BUSY at once while another job runs."""
         started = time.monotonic()
         grid, planner, torso_path = self._snapshot(request.use_torso_path and request.use_grid_poses)
         status, message = self._validate(request, grid)
-        if status != PlanTraversal.Response.OK:
-            response.status, response.message = status, message
-            return response
+        if status == PlanStatus.OK:
+            status, message = self._check_inputs(request, grid, torso_path)
+        if status != PlanStatus.OK:
+            return _failed(response, status, message)
+        if self.get_parameter("reuse_stored_plans").value:
+            stored = self._stored_answer(request, grid)
+            if stored is not None:
+                return self._respond_stored(response, stored, grid)
         if not self._job_lock.acquire(blocking=False):
-            response.status, response.message = PlanTraversal.Response.TIMEOUT, "another planning job is running"
-            return response
+            return _failed(response, PlanStatus.BUSY, BUSY_MESSAGE)
         try:
             return self._plan(request, response, grid, planner, torso_path, started)
         finally:
             self._job_lock.release()
 
-    def _validate(self, request: PlanTraversal.Request, grid: RebarGrid | None) -> tuple[int, str]:
+    def _validate(self, request: PlanTraversal.Request, grid: RebarGrid | None) -> tuple[PlanStatus, str]:
         if grid is None:
-            return PlanTraversal.Response.NO_GRID, "no grid received on /rebar_grid yet"
+            return PlanStatus.NO_GRID, "no grid received on /rebar_grid yet"
         numbers = [request.timeout] + ([] if request.use_grid_poses else
                                        [request.start.x, request.start.y, request.start.theta,
                                         request.goal.x, request.goal.y, request.goal.theta])
         if not all(math.isfinite(v) for v in numbers) or request.timeout < 0.0:
-            return PlanTraversal.Response.INVALID_REQUEST, f"non-finite or negative number in the request: {numbers}"
+            return PlanStatus.INVALID_REQUEST, f"non-finite or negative number in the request: {numbers}"
         if not request.use_grid_poses:
             lo, hi = grid.extent()
             for name, pose in (("start", request.start), ("goal", request.goal)):
                 if not (lo[0] <= pose.x <= hi[0] and lo[1] <= pose.y <= hi[1]):
-                    return PlanTraversal.Response.INVALID_REQUEST, f"{name} ({pose.x}, {pose.y}) is off the mat"
-        return PlanTraversal.Response.OK, ""
+                    return PlanStatus.INVALID_REQUEST, f"{name} ({pose.x}, {pose.y}) is off the mat"
+        return PlanStatus.OK, ""
+
+    def _check_inputs(self, request: PlanTraversal.Request, grid: RebarGrid,
+                      torso_path: np.ndarray | None) -> tuple[PlanStatus, str]:
+        """NO_EXPERIENCE without stored attempts; NO_GRID without the torso path a grid-pose request asks for."""
+        if not self.store.has_experience(self._experience_key(grid)):
+            return (PlanStatus.NO_EXPERIENCE,
+                    f"no experience yet for grid '{grid.name}': run the accumulate_experience action")
+        if request.use_grid_poses and request.use_torso_path and torso_path is None:
+            return PlanStatus.NO_GRID, "no torso path on /torso_path yet"
+        return PlanStatus.OK, ""
+
+    # ------------------------------------------------------------------ stored plans
+
+    def _stored_answer(self, request: PlanTraversal.Request, grid: RebarGrid) -> _StoredAnswer | None:
+        """The best stored plan for the request, converted once per plan (None: the store holds none)."""
+        key = self._experience_key(grid)
+        start, goal = ((grid.start, grid.goal) if request.use_grid_poses else
+                       (Pose2D(request.start.x, request.start.y, request.start.theta),
+                        Pose2D(request.goal.x, request.goal.y, request.goal.theta)))
+        query = plan_query(start, goal, request.use_torso_path)
+        row = self.store.best_plan_id(key, query)
+        if row is None:
+            return None
+        with self._answers_lock:  # one conversion per plan; the lookups after it share the messages
+            cached = self._answers.get((key.grid, query))
+            if cached is None or cached.identity[2] != row:
+                cached = self._convert_stored(key, query, grid, request.use_torso_path)
+                if cached is None:
+                    return None
+                self._answers[(key.grid, query)] = cached
+            self._answers.move_to_end((key.grid, query))
+            while len(self._answers) > STORED_ANSWERS_KEPT:
+                self._answers.popitem(last=False)
+        return cached
+
+    def _convert_stored(self, key: ExperienceKey, query: str, grid: RebarGrid,
+                        used_torso_path: bool) -> _StoredAnswer | None:
+        stored = self.store.best_plan(key, query)
+        if stored is None:
+            return None
+        lead, coms, trajectory = plan_from_store(stored)
+        plan = lead_to_msg(lead, grid, coms)
+        plan.used_torso_path = used_torso_path
+        plan.header.stamp = self.get_clock().now().to_msg()
+        trajectory_msg = trajectory_to_msg(trajectory, grid.frame_id)
+        trajectory_msg.header.stamp = plan.header.stamp
+        return _StoredAnswer((key.grid, query, stored.id), plan, trajectory_msg,
+                             f"stored plan of trial {stored.trial_index} (run '{stored.run}'): "
+                             f"{len(lead.modes)} modes, cost {stored.cost:.4g}")
+
+    def _respond_stored(self, response: PlanTraversal.Response, stored: _StoredAnswer,
+                        grid: RebarGrid) -> PlanTraversal.Response:
+        """Latch the stored plan unless /contact_plan already holds it, and answer with it."""
+        with self._publish_lock:
+            if self._latched != stored.identity:
+                self._plan_pub.publish(stored.plan)
+                self._markers_pub.publish(foothold_markers(stored.plan, grid.frame_id))
+                self._trajectory_pub.publish(stored.trajectory)
+                self._latched = stored.identity
+        response.success, response.status, response.message = True, int(PlanStatus.OK), stored.message
+        response.plan, response.trajectory = stored.plan, stored.trajectory
+        return response
+
+    # ------------------------------------------------------------------ re-planning
 
     def _plan(self, request, response, grid: RebarGrid, planner: GridPlanner, torso_path, started: float):
-        key = ExperienceKey.of(self.robot.config.name, grid)
-        if not self.store.update_ids(key):
-            response.status = PlanTraversal.Response.NO_EXPERIENCE
-            response.message = f"no experience yet for grid '{grid.name}': run the accumulate_experience action"
-            return response
+        """Re-plan: up to ``plan_attempts`` trials within the request's budget (holds the job lock)."""
         if not request.use_grid_poses:
             start = Pose2D(request.start.x, request.start.y, request.start.theta)
             goal = Pose2D(request.goal.x, request.goal.y, request.goal.theta)
@@ -315,21 +431,7 @@ class ContactPlannerNode(Node):
                 try:
                     torso_path = TorsoPlanner(grid).plan(start.xy, goal.xy).points_xy
                 except TorsoPathUnreachable as exc:
-                    response.status, response.message = PlanTraversal.Response.GOAL_UNREACHABLE, str(exc)
-                    return response
-        elif request.use_torso_path and torso_path is None:
-            response.status, response.message = PlanTraversal.Response.NO_GRID, "no torso path on /torso_path yet"
-            return response
-        guided = request.use_torso_path and torso_path is not None
-        stored = self.store.best_plan(key, planner.plan_query(guided)) \
-            if self.get_parameter("reuse_stored_plans").value else None
-        if stored is not None:
-            lead, coms, trajectory = plan_from_store(stored)
-            msg = lead_to_msg(lead, grid, coms)
-            msg.used_torso_path = guided
-            return self._respond(response, grid, self._publish_plan(msg, grid), trajectory,
-                                 f"stored plan of trial {stored.trial_index} (run '{stored.run}'): "
-                                 f"{len(lead.modes)} modes, cost {stored.cost:.4g}")
+                    return _failed(response, PlanStatus.GOAL_UNREACHABLE, str(exc))
         budget = request.timeout or self.get_parameter("plan_timeout").value
         deadline = started + budget
         accumulator = self._accumulator(grid, planner, torso_path, request.use_torso_path, "plan", 0,
@@ -343,17 +445,12 @@ class ContactPlannerNode(Node):
                     return self._planned(response, grid, planner, trial, request.use_torso_path)
                 last = trial.record.message
                 if trial.record.end == END_NO_LEAD:
-                    response.status, response.message = PlanTraversal.Response.GOAL_UNREACHABLE, last
-                    return response
+                    return _failed(response, PlanStatus.GOAL_UNREACHABLE, last)
                 if time.monotonic() > deadline or trial.record.end == END_CANCELLED:
-                    response.status = PlanTraversal.Response.TIMEOUT
-                    response.message = f"no plan within {budget:.0f} s: {last}"
-                    return response
+                    return _failed(response, PlanStatus.TIMEOUT, f"no plan within {budget:.0f} s: {last}")
         except (NoTransitionServer, StartStateError) as exc:
-            response.status, response.message = PlanTraversal.Response.SOLVER_FAILURE, str(exc)
-            return response
-        response.status, response.message = PlanTraversal.Response.SOLVER_FAILURE, last
-        return response
+            return _failed(response, PlanStatus.SOLVER_FAILURE, str(exc))
+        return _failed(response, PlanStatus.SOLVER_FAILURE, last)
 
     def _planned(self, response, grid: RebarGrid, planner: GridPlanner, trial, used_torso_path: bool):
         plan = self._publish_lead(grid, planner, used_torso_path, planner.executed_lead(trial.lead, trial.segments))
@@ -364,10 +461,17 @@ class ContactPlannerNode(Node):
         """Publish the plan (latched) and its trajectory, and fill the successful response."""
         msg = trajectory_to_msg(trajectory, grid.frame_id)
         msg.header.stamp = plan.header.stamp
-        self._trajectory_pub.publish(msg)
-        response.success, response.status, response.message = True, PlanTraversal.Response.OK, message
+        with self._publish_lock:
+            self._trajectory_pub.publish(msg)
+        response.success, response.status, response.message = True, int(PlanStatus.OK), message
         response.plan, response.trajectory = plan, msg
         return response
+
+
+def _failed(response: PlanTraversal.Response, status: PlanStatus, message: str) -> PlanTraversal.Response:
+    """A response without a plan: ``status`` and why."""
+    response.success, response.status, response.message = False, int(status), message
+    return response
 
 
 def main(args: list[str] | None = None) -> None:

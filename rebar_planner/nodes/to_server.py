@@ -4,15 +4,20 @@ Subscribes to ``/rebar_grid`` (latched) and serves rebar_msgs_py/srv/SolveTransi
 the service named by the parameter ``service_name`` (default ``solve_transition``). Several
 servers may run at once under different node names (``--ros-args -r __node:=...``). A bad
 request (NaN, unknown bar, grid fingerprint mismatch, inconsistent modes) is answered with
-status INVALID_REQUEST and the reason; it never stops the server.
+status INVALID_REQUEST and the reason; it never stops the server. One transition is solved at a
+time: a request that arrives meanwhile is answered BUSY at once (no verdict on the transition), so
+that its client moves it to another server instead of queueing behind this one.
 """
 
 from __future__ import annotations
 
 import math
+import threading
 import time
 from dataclasses import fields
 
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from rebar_msgs_py.msg import Foothold as FootholdMsg
 from rebar_msgs_py.msg import RebarGrid as RebarGridMsg
@@ -21,6 +26,7 @@ from rebar_msgs_py.srv import SolveTransition
 from rebar_planner.core.grid import RebarGrid
 from rebar_planner.core.projection import ProjectionParameters
 from rebar_planner.core.robot import RobotModel
+from rebar_planner.core.status import TransitionStatus
 from rebar_planner.core.to.parameters import TOParameters
 from rebar_planner.core.to.solve import INVALID_REQUEST, SOLVER_FAILURE, TransitionResult, TransitionSolver
 from rebar_planner.nodes.conversions import (
@@ -30,7 +36,7 @@ from rebar_planner.nodes.conversions import (
     point_msg,
     trajectory_to_msg,
 )
-from rebar_planner.nodes.qos import LATCHED
+from rebar_planner.nodes.qos import LATCHED, SERVICE_QUEUE_DEPTH, service_qos
 from rebar_planner.nodes.spin import run_node
 
 
@@ -41,6 +47,7 @@ class ToServerNode(Node):
         super().__init__("to_server")
         self.declare_parameter("service_name", "solve_transition")
         self.declare_parameter("robot_file", "")
+        self.declare_parameter("service_queue_depth", SERVICE_QUEUE_DEPTH)  # requests (and answers) kept
         for f in fields(TOParameters):
             self.declare_parameter(f.name, getattr(TOParameters, f.name))
         for f in fields(ProjectionParameters):
@@ -53,19 +60,32 @@ class ToServerNode(Node):
         self.solver = TransitionSolver(RobotModel.from_yaml(robot_file), to_params, projection)
         self.get_logger().info(f"TO problem ready in {time.perf_counter() - started:.1f} s "
                                f"(solver {to_params.solver}, N = {to_params.knots}, T = {to_params.horizon_s} s)")
-        self.grid: RebarGrid | None = None
-        self.grid_fingerprint = ""
-        self.create_subscription(RebarGridMsg, "/rebar_grid", self._on_grid, LATCHED)
+        self._grid: tuple[RebarGrid, str] | None = None  # the latest grid and its fingerprint, swapped as one
+        self._solving = threading.Lock()
+        self.create_subscription(RebarGridMsg, "/rebar_grid", self._on_grid, LATCHED,
+                                 callback_group=MutuallyExclusiveCallbackGroup())
         service = self.get_parameter("service_name").value
-        self.create_service(SolveTransition, service, self._on_solve)
+        self.create_service(SolveTransition, service, self._on_request,
+                            qos_profile=service_qos(self.get_parameter("service_queue_depth").value),
+                            callback_group=ReentrantCallbackGroup())
 
     def _on_grid(self, msg: RebarGridMsg) -> None:
         try:
-            self.grid = grid_from_msg(msg)
+            grid = grid_from_msg(msg)
         except (MessageError, ValueError) as exc:
             self.get_logger().error(f"ignoring the grid on /rebar_grid: {exc}")
             return
-        self.grid_fingerprint = msg.fingerprint or self.grid.fingerprint()
+        self._grid = grid, msg.fingerprint or grid.fingerprint()  # one assignment: a solve sees both or neither
+
+    def _on_request(self, request: SolveTransition.Request,
+                    response: SolveTransition.Response) -> SolveTransition.Response:
+        """Solve, or answer BUSY at once while another request is being solved."""
+        if not self._solving.acquire(blocking=False):
+            return _busy(response)
+        try:
+            return self._on_solve(request, response)
+        finally:
+            self._solving.release()
 
     def _on_solve(self, request: SolveTransition.Request,
                   response: SolveTransition.Response) -> SolveTransition.Response:
@@ -79,7 +99,7 @@ class ToServerNode(Node):
             return _invalid(response, str(exc).strip("'\""))
         except Exception as exc:  # a solver fault is an answer, never a crash
             self.get_logger().error(f"transition solve failed: {exc!r}")
-            response.success, response.status, response.cost = False, SOLVER_FAILURE, math.inf
+            response.success, response.status, response.cost = False, int(SOLVER_FAILURE), math.inf
             response.message = f"internal error: {exc!r}"
             return response
         self.get_logger().info(f"{result.solver}: {result.message} (J = {result.cost:.4g}, "
@@ -87,15 +107,24 @@ class ToServerNode(Node):
         return _fill(response, result, source.family.swing_leg, grid)
 
     def _check_grid(self, fingerprint: str) -> RebarGrid:
-        if self.grid is None:
+        state = self._grid
+        if state is None:
             raise ValueError("no grid received on /rebar_grid yet")
-        if fingerprint != self.grid_fingerprint:
-            raise ValueError(f"grid fingerprint mismatch: request {fingerprint!r}, server {self.grid_fingerprint!r}")
-        return self.grid
+        grid, ours = state
+        if fingerprint != ours:
+            raise ValueError(f"grid fingerprint mismatch: request {fingerprint!r}, server {ours!r}")
+        return grid
+
+
+def _busy(response: SolveTransition.Response) -> SolveTransition.Response:
+    response.success, response.status, response.cost = False, int(TransitionStatus.BUSY), math.inf
+    response.landing_coparameter = math.nan
+    response.message = "busy: solving another transition"
+    return response
 
 
 def _invalid(response: SolveTransition.Response, message: str) -> SolveTransition.Response:
-    response.success, response.status, response.cost = False, INVALID_REQUEST, math.inf
+    response.success, response.status, response.cost = False, int(INVALID_REQUEST), math.inf
     response.landing_coparameter = math.nan
     response.message = f"invalid request: {message}"
     return response
@@ -120,7 +149,8 @@ def _fill(response: SolveTransition.Response, result: TransitionResult, swing_le
 
 
 def main(args: list[str] | None = None) -> None:
-    run_node(ToServerNode, args)
+    # Two threads: one solves, the other answers what arrives meanwhile (BUSY) and takes new grids.
+    run_node(ToServerNode, args, executor=lambda: MultiThreadedExecutor(num_threads=2))
 
 
 if __name__ == "__main__":

@@ -21,6 +21,7 @@ from rebar_planner.core.grid import RebarGrid
 from rebar_planner.core.modes import Mode
 from rebar_planner.core.projection import ProjectionParameters
 from rebar_planner.core.robot import RobotModel
+from rebar_planner.core.status import TransitionStatus
 from rebar_planner.core.to.clearance import clearance_planes, path_is_clear, swing_foot_bodies
 from rebar_planner.core.to.desired import (
     DesiredTrajectory,
@@ -35,8 +36,10 @@ from rebar_planner.core.to.symbolic import euler_zyx_from_quaternion, quaternion
 from rebar_planner.core.to.transcription import TransitionProblem
 from rebar_planner.core.trajectory import WholeBodyTrajectory
 
-# Outcome codes, as in rebar_msgs_py/srv/SolveTransition.
-OK, INFEASIBLE, COST_ABOVE_MAX, SOLVER_FAILURE, INVALID_REQUEST = 0, 1, 2, 3, 4
+# Outcome codes, as in rebar_msgs_py/srv/SolveTransition (core/status.py).
+OK, INFEASIBLE, COST_ABOVE_MAX, SOLVER_FAILURE, INVALID_REQUEST = (
+    TransitionStatus.OK, TransitionStatus.INFEASIBLE, TransitionStatus.COST_ABOVE_MAX, TransitionStatus.SOLVER_FAILURE,
+    TransitionStatus.INVALID_REQUEST)
 STANCE_MISMATCH_TOL_M = 1e-3
 CLEARANCE_TOL_M = 1e-6
 _SEED_STRIDE = 7919  # seeds of successive attempts, far apart
