@@ -21,7 +21,7 @@ from rebar_planner.core.experience import mode_from_dict, mode_to_dict
 from rebar_planner.core.experience_store import StoredPlan
 from rebar_planner.core.grid import Pose2D, RebarGrid
 from rebar_planner.core.mode_graph import ModeGraph
-from rebar_planner.core.modes import Foothold, Lead, Mode, stance_yaw
+from rebar_planner.core.modes import Foothold, Lead, Mode, stance_footholds, stance_yaw
 from rebar_planner.core.projection import ProjectionParameters, project_to_contacts
 from rebar_planner.core.reachability import ReachabilityModel
 from rebar_planner.core.robot import RobotModel
@@ -131,16 +131,9 @@ class GridPlanner:
     def plan_query(self, use_torso_path: bool) -> str:
         """Which planning request a stored plan answers: start pose (mm, mrad) or, when planned from given
         footholds, each foot's bar and place along it (mm); goal pose and torso-path use."""
-        goal = self.goal_pose or self.grid.goal
-        query = {"goal": [round(goal.x, 3), round(goal.y, 3), round(goal.yaw, 3)], "torso_path": bool(use_torso_path)}
-        if self.start_footholds is None:
-            start = self.start_pose or self.grid.start
-            query["start"] = [round(start.x, 3), round(start.y, 3), round(start.yaw, 3)]
-        else:
-            query["start_footholds"] = [
-                [f.leg, int(f.bar_id), round(f.coparameter * self.grid.bar(f.bar_id).length_m, 3)]
-                for f in self.graph.start_footholds]
-        return json.dumps(query, sort_keys=True)
+        footholds = self.graph.start_footholds if self.start_footholds is not None else None
+        return plan_query(self.start_pose or self.grid.start, self.goal_pose or self.grid.goal, use_torso_path,
+                          footholds, self.grid)
 
     def stored_plan(self, trial: Trial, use_torso_path: bool) -> StoredPlan:
         """What the experience store keeps of a trial that reached the goal (call right after its search)."""
@@ -165,6 +158,20 @@ class GridPlanner:
                                                              strict=True)))
             return solve(aligned_source, aligned_destination, state)
         return solve_aligned
+
+
+def plan_query(start: Pose2D, goal: Pose2D, use_torso_path: bool,
+               start_footholds: tuple[Foothold, ...] | None = None, grid: RebarGrid | None = None) -> str:
+    """The stored-plan query of a request (without a planner): from ``start`` (rounded to mm, mrad) or, given
+    ``start_footholds`` on ``grid``'s bars, from each foot's bar and place along it (mm); to ``goal``."""
+    query: dict = {"goal": [round(goal.x, 3), round(goal.y, 3), round(goal.yaw, 3)],
+                   "torso_path": bool(use_torso_path)}
+    if start_footholds is None:
+        query["start"] = [round(start.x, 3), round(start.y, 3), round(start.yaw, 3)]
+    else:
+        query["start_footholds"] = [[f.leg, int(f.bar_id), round(f.coparameter * grid.bar(f.bar_id).length_m, 3)]
+                                    for f in stance_footholds(start_footholds)]
+    return json.dumps(query, sort_keys=True)
 
 
 def default_experience_db() -> Path:
