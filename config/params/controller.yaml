@@ -64,9 +64,22 @@
       max_iterations: 200
       eps_abs: 1.0e-06
     estimator:
+      use_motion_capture: true      # false: the kinematic-inertial EKF (IMU + legs), motion capture at the start only
       mocap_orientation_gain: 0.05
       mocap_position_gain: 0.2
       kinematic_velocity_gain: 0.3
       mocap_velocity_gain: 0.05
       max_dt_s: 0.05
       rolling_contact: false
+      ekf_accelerometer_noise_m_s2: 0.1   # EKF sensor noise: the realistic profile's datasheet levels
+      ekf_orientation_noise_rad: 0.005
+      ekf_gyro_noise_rad_s: 0.01
+      ekf_joint_position_noise_rad: 0.001
+      ekf_joint_velocity_noise_rad_s: 0.05
+      ekf_stance_foot_drift_m_sqrt_s: 0.002
+      ekf_stance_foot_speed_m_s: 0.05
+      ekf_swing_foot_drift_m_sqrt_s: 10.0
+      ekf_slip_velocity_chi2: 16.3  # a standing foot beyond this gate slips: re-anchored, not believed
+      ekf_slip_offset_chi2: 16.3
+      ekf_initial_position_noise_m: 0.001
+      ekf_initial_velocity_noise_m_s: 0.05

@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import yaml
 
-from rebar_planner.core.control.controller import ControllerParameters, LocomotionController
+from rebar_planner.core.control.controller import ControllerParameters, LocomotionController, TickResult
 from rebar_planner.core.control.estimator import EstimatorParameters
 from rebar_planner.core.control.loop import run_lockstep
 from rebar_planner.core.control.reference import Reference, held_start
@@ -40,10 +41,12 @@ class Profile:
 
 
 def run_plan_in_process(robot, grid, plan, hold_s: float, run_s: float | None = None, settle_s: float = 0.0,
-                        params: ControllerParameters | None = None, profile: Profile | None = None
+                        params: ControllerParameters | None = None, profile: Profile | None = None,
+                        on_tick: Callable[[RebarSim, LocomotionController, float, TickResult], None] | None = None
                         ) -> tuple[dict[str, np.ndarray], np.ndarray, TrackingReport]:
     """Reset the sim to the plan's first knot, hold it ``hold_s``, then track for ``run_s`` s in all
-    (None: the whole reference plus ``settle_s``), in ``profile``'s world (default: the dataclass defaults).
+    (None: the whole reference plus ``settle_s``), in ``profile``'s world (default: the dataclass defaults);
+    ``on_tick(sim, controller, now_s, result)`` sees each tick before the sim advances.
     Returns the record, the mask of its samples after the hold, and the tracking report over those."""
     profile = profile or Profile()
     params = params or ControllerParameters()
@@ -54,7 +57,8 @@ def run_plan_in_process(robot, grid, plan, hold_s: float, run_s: float | None = 
     controller.update_state(sim.read_sensors())
     controller.execute(Reference(held_start(robot, plan, hold_s), robot), sim.time_s)
     duration_s = run_s if run_s is not None else controller.reference.duration_s + settle_s
-    record = run_lockstep(sim, controller, duration_s).arrays()
+    tick = None if on_tick is None else lambda now_s, result: on_tick(sim, controller, now_s, result)
+    record = run_lockstep(sim, controller, duration_s, on_tick=tick).arrays()
     moving = record["time_s"] >= hold_s - 1e-9
     r = {k: v[moving] for k, v in record.items()}
     report = tracking_report(r["time_s"], r["base_position"], r["base_quat"], r["reference_base_position"],

@@ -1,5 +1,8 @@
 """The locomotion controller: estimator, 100 Hz MPC and 500 Hz WBC around a reference.
 
+The estimator is the motion-capture complementary filter (core/control/estimator.py) or, with
+``EstimatorParameters.use_motion_capture`` False, the kinematic-inertial Kalman filter (core/control/ekf.py).
+
 Modes: idle (damping), tracking a reference (stand or execute), and a safe stop (zero
 feed-forward, joint damping only) entered on request, when the state goes stale for
 longer than the watchdog timeout, or when the estimated base has fallen (core/control/fall.py);
@@ -14,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from rebar_planner.core.control.ekf import KinematicInertialEstimator
 from rebar_planner.core.control.estimator import EstimatorParameters, StateEstimator
 from rebar_planner.core.control.fall import FallCheck, FallLimits, check_fall
 from rebar_planner.core.control.friction import friction_demand
@@ -24,6 +28,13 @@ from rebar_planner.core.control.threads import limit_blas_threads
 from rebar_planner.core.control.wbc import WbcParameters, WbcSolution, WholeBodyController
 from rebar_planner.core.robot import RobotModel
 from rebar_planner.core.sim.simulator import JointCommand, SensorReading
+
+
+def make_estimator(robot: RobotModel, params: EstimatorParameters | None = None
+                   ) -> StateEstimator | KinematicInertialEstimator:
+    """The estimator ``params`` selects: on motion capture (the paper's robot), or IMU + leg kinematics only."""
+    params = params or EstimatorParameters()
+    return StateEstimator(robot, params) if params.use_motion_capture else KinematicInertialEstimator(robot, params)
 
 
 class ControllerMode(enum.Enum):
@@ -91,7 +102,7 @@ class LocomotionController:
         self.robot = robot
         self.p = params or ControllerParameters()
         limit_blas_threads(1)
-        self.estimator = StateEstimator(robot, estimator_params)
+        self.estimator = make_estimator(robot, estimator_params)
         wbc_params = wbc_params or WbcParameters(control_period_s=self.p.wbc_period_s)
         self.wbc = WholeBodyController(robot, wbc_params)
         q0 = robot.configuration(np.zeros(3), 0.0)

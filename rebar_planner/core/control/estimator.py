@@ -14,23 +14,48 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from rebar_planner.core.control.foot_kinematics import foot_kinematics, stance_base_velocities
 from rebar_planner.core.robot import RobotModel
 from rebar_planner.core.sim.simulator import SensorReading
 
 GRAVITY = np.array([0.0, 0.0, -9.81])
-_SKEW_Z = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
 
 
 @dataclass(frozen=True)
 class EstimatorParameters:
-    """Blend gains (per update, in [0, 1]) of the complementary filter."""
+    """Which estimator runs, the complementary filter's blend gains (per update, in [0, 1]) and the
+    kinematic-inertial filter's noise levels (core/control/ekf.py)."""
 
+    # True: this complementary filter on the motion-capture pose (the paper's robot); False: the kinematic-inertial
+    # Kalman filter of core/control/ekf.py, which reads the motion-capture pose only for its start.
+    use_motion_capture: bool = True
     mocap_orientation_gain: float = 0.05
     mocap_position_gain: float = 0.2
     kinematic_velocity_gain: float = 0.3
     mocap_velocity_gain: float = 0.05
-    max_dt_s: float = 0.05  # a longer gap resets the filter to the motion-capture state
+    max_dt_s: float = 0.05  # a longer gap resets the filter (to the motion-capture state; the EKF to its own)
     rolling_contact: bool = False  # as in the WBC: which foot point stands still
+    # Kinematic-inertial filter: sensor standard deviations per reading, the realistic profile's datasheet
+    # levels (config/profiles/realistic/sim.yaml noise_*), and how far the feet move.
+    ekf_accelerometer_noise_m_s2: float = 0.1  # noise_accelerometer_m_s2
+    ekf_orientation_noise_rad: float = 0.005  # noise_orientation_rad: tilts gravity and the leg offsets
+    ekf_gyro_noise_rad_s: float = 0.01  # noise_gyro_rad_s
+    ekf_joint_position_noise_rad: float = 0.001  # noise_joint_position_rad
+    ekf_joint_velocity_noise_rad_s: float = 0.05  # noise_joint_velocity_rad_s
+    # A standing foot's still point creeps (a random walk: the soft contact under load); its larger moves (rolling
+    # off, sliding, bouncing) are the slip gates' below.
+    ekf_stance_foot_drift_m_sqrt_s: float = 0.002
+    # The stance velocity's model error: on the realistic profile's case1 plans the still points of planned stance
+    # feet move at 30-45 mm/s (std per axis) even without sensor noise.
+    ekf_stance_foot_speed_m_s: float = 0.05
+    ekf_swing_foot_drift_m_sqrt_s: float = 10.0  # a swinging foot moves freely: its state follows the kinematics
+    # A standing foot whose kinematic base velocity, or whose offset from the base, is this far (squared Mahalanobis
+    # distance, 3 degrees of freedom: 16.3 rejects 0.1 % of good readings) from the prediction slips: it is
+    # re-anchored, not believed.
+    ekf_slip_velocity_chi2: float = 16.3
+    ekf_slip_offset_chi2: float = 16.3
+    ekf_initial_position_noise_m: float = 0.001  # the start pose's uncertainty (noise_mocap_position_m)
+    ekf_initial_velocity_noise_m_s: float = 0.05  # the start: at rest within this
 
 
 def _quat_matrix(xyzw: np.ndarray) -> np.ndarray:
@@ -100,16 +125,6 @@ class StateEstimator:
         """Base velocity (world) that keeps the stance feet still, averaged over the stance feet."""
         if not np.any(stance):
             return None
-        q, v = self.configuration()
-        v[0:3] = 0.0
-        model, data = self.robot.model, self.data
-        pin.computeJointJacobians(model, data, q)
-        pin.updateFramePlacements(model, data)
-        estimates = []
-        for leg, fid in enumerate(self.robot.foot_frame_ids):
-            if stance[leg]:
-                jac = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
-                # The rolling foot's contact point stands still; J[:3, 0:3] = R maps the base's own velocity.
-                contact = jac[:3] + self.robot.config.foot_radius_m * float(self.p.rolling_contact) * _SKEW_Z @ jac[3:]
-                estimates.append(-(contact @ v))
-        return np.mean(estimates, axis=0)
+        _, v = self.configuration()
+        kinematics = foot_kinematics(self.robot, self.data, self.rotation, self.joints, self.p.rolling_contact)
+        return stance_base_velocities(kinematics, v)[np.asarray(stance, dtype=bool)].mean(axis=0)
