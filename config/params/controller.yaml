@@ -52,7 +52,7 @@
       weight_force: 0.001
       weight_posture: 0.001
       weight_regularisation: 1.0e-06
-      weight_contact_slack: 10000.0 # on the stance feet's acceleration rows: nearly hard, never infeasible
+      weight_contact_slack: 10000.0 # weighted: on the stance feet's acceleration rows, nearly hard, never infeasible
       joint_kp_stance: 0.0
       joint_kd_stance: 1.0
       joint_kp_swing: 10.0
@@ -63,6 +63,11 @@
       friction_velocity_scale_rad_s: 0.05
       max_iterations: 200
       eps_abs: 1.0e-06
+      hierarchy: "strict"           # strict priorities (core/control/hqp.py); "weighted": the one weighted QP
+      rank_tolerance: 1.0e-09       # strict: relative singular value of a null direction
+      level_max_iterations: 30      # strict: proxsuite's, per level QP
+      primal_infeasibility_eps: 1.0e-08  # strict: proxsuite's, for the level QPs
+      max_contact_slack_m_s2: 10.0  # strict: a larger least slack of the stance feet is an infeasible tick
     estimator:
       mocap_orientation_gain: 0.05
       mocap_position_gain: 0.2
