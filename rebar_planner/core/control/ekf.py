@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from rebar_planner.core.control.estimator import GRAVITY, EstimatorParameters
+from rebar_planner.core.control.estimator import GRAVITY, EstimatorParameters, pinocchio_state
 from rebar_planner.core.control.foot_kinematics import FootKinematics, foot_kinematics, stance_base_velocities
 from rebar_planner.core.robot import RobotModel
 from rebar_planner.core.sim.simulator import SensorReading
@@ -148,9 +148,7 @@ class KinematicInertialEstimator:
 
     def configuration(self) -> tuple[np.ndarray, np.ndarray]:
         """The estimate as pinocchio (q, v), base twist in the base frame."""
-        q = np.concatenate([self.position, pin.Quaternion(self.rotation).coeffs(), self.joints])
-        v = np.concatenate([self.rotation.T @ self.velocity, self.angular_velocity, self.joint_velocities])
-        return q, v
+        return pinocchio_state(self)
 
     # ------------------------------------------------------------------ filter steps
     def _start_position(self, reading: SensorReading) -> np.ndarray:

@@ -62,6 +62,14 @@ def _quat_matrix(xyzw: np.ndarray) -> np.ndarray:
     return pin.Quaternion(float(xyzw[3]), float(xyzw[0]), float(xyzw[1]), float(xyzw[2])).normalized().matrix()
 
 
+def pinocchio_state(estimate) -> tuple[np.ndarray, np.ndarray]:
+    """An estimator's base position, rotation, world velocity, angular velocity and joints as pinocchio (q, v)."""
+    q = np.concatenate([estimate.position, pin.Quaternion(estimate.rotation).coeffs(), estimate.joints])
+    v = np.concatenate([estimate.rotation.T @ estimate.velocity, estimate.angular_velocity,
+                        estimate.joint_velocities])
+    return q, v
+
+
 class StateEstimator:
     """Fuses one SensorReading at a time into the base state."""
 
@@ -117,9 +125,7 @@ class StateEstimator:
 
     def configuration(self) -> tuple[np.ndarray, np.ndarray]:
         """The estimate as pinocchio (q, v), base twist in the base frame."""
-        q = np.concatenate([self.position, pin.Quaternion(self.rotation).coeffs(), self.joints])
-        v = np.concatenate([self.rotation.T @ self.velocity, self.angular_velocity, self.joint_velocities])
-        return q, v
+        return pinocchio_state(self)
 
     def _kinematic_velocity(self, stance: np.ndarray) -> np.ndarray | None:
         """Base velocity (world) that keeps the stance feet still, averaged over the stance feet."""
