@@ -2,8 +2,9 @@
 
 The in-process fall: the robot stands on two case1 bars (lockstep sim + controller, no ROS) and is shoved
 sideways with PUSH_N for PUSH_S; without a fall detector it lands on the mat (a 135 N shove still recovers,
-its base 0.125 m off). The controller must stop with StopCode.FELL within DETECT_WITHIN_S of the push and
-command damping only from then on.
+its base 0.125 m off). A foot slides off its bar first (the controller leaves the plan for its safe stance,
+184 ms after the push's start), then the base falls: the controller must stop with StopCode.FELL within
+FALL_WITHIN_S of the push (324 ms) and command damping only from then on.
 """
 
 from __future__ import annotations
@@ -31,7 +32,8 @@ STEADY_S = 0.3  # standing before the push
 PUSH_N = np.array([0.0, 200.0, 0.0])  # sideways, world frame
 PUSH_S = 0.1
 AFTER_S = 0.7  # watched after the push
-DETECT_WITHIN_S = 0.3  # from the push's start; measured 0.18 s, by the position limit
+DETECT_WITHIN_S = 0.3  # from the push's start to leaving the plan (a slip or the fall)
+FALL_WITHIN_S = 0.5  # from the push's start to the fall
 FALLEN_HEIGHT_M = 0.12  # the base this low above the mat has fallen (standing: 0.32 m)
 
 
@@ -116,10 +118,13 @@ def test_a_shoved_robot_is_detected_as_fallen_and_only_damped_afterwards(robot, 
     record = run_lockstep(sim, controller, AFTER_S, record=record,
                           on_tick=lambda t, res: ticks.append((t, res))).arrays()
 
+    # The shove first slides a foot off its bar (the safe stance, core/control/slip.py), then the base falls.
+    left = [t for t, res in ticks if res.mode != ControllerMode.TRACKING]
+    assert left and push_s < left[0] <= push_s + DETECT_WITHIN_S, (push_s, left[:1])
     stops = [t for t, res in ticks if res.mode == ControllerMode.SAFE_STOP]
     assert stops, f"no fall detected; base at {record['base_position'][-1]}"
     detected_s = stops[0]
-    assert push_s < detected_s <= push_s + DETECT_WITHIN_S, (push_s, detected_s)
+    assert push_s < detected_s <= push_s + FALL_WITHIN_S, (push_s, detected_s)
     assert controller.mode == ControllerMode.SAFE_STOP and controller.stop_code == StopCode.FELL
     assert controller.stop_reason.startswith("fell: ")
     after = [res for t, res in ticks if t >= detected_s]
@@ -132,8 +137,7 @@ def test_a_shoved_robot_is_detected_as_fallen_and_only_damped_afterwards(robot, 
     assert record["base_position"][:, 2].min() < FALLEN_HEIGHT_M
     k = int(np.argmin(np.abs(record["time_s"] - detected_s)))
     assert record["base_position"][k, 2] > FALLEN_HEIGHT_M
-    reference = Reference(trajectory, robot)
-    reference_quat = np.array([pin.Quaternion(reference.sample(t).base_rotation).coeffs() for t in record["time_s"]])
+    # Against the reference the controller followed at each tick (after the slip, its safe stance's).
     truth = first_fall(record["time_s"], record["base_position"], record["base_quat"],
-                       reference.sample_many(record["time_s"])["base_position"], reference_quat, LIMITS)
+                       record["reference_base_position"], record["reference_base_quat"], LIMITS)
     assert truth is not None and abs(truth.time_s - detected_s) <= 2 * controller.p.wbc_period_s + 1e-9

@@ -233,7 +233,7 @@ def test_lockstep_stand_execute_and_stop(nodes):
     h.spin_until(lambda: len(commands.all) > count + 5, 30.0, "commands after the fall")
     assert np.all(np.asarray(commands.all[-1].effort) == 0.0)
     log = h.log_dir / "controller.log"
-    h.spin_until(lambda: "safe stop (FELL): fell: " in log.read_text(), 10.0, "the fall in the controller's log")
+    h.spin_until(lambda: "left tracking (FELL): fell: " in log.read_text(), 10.0, "the fall in the controller's log")
 
     assert h.call(Trigger, "/stop", Trigger.Request()).success
     # Commands sent before the stop may still be queued (reliable): wait for the first damping-only one.

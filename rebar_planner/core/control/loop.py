@@ -65,7 +65,7 @@ def run_lockstep(sim: RebarSim, controller: LocomotionController, duration_s: fl
         record.measured_contact.append(sim.foot_contacts())
         record.mode.append(result.mode.value)
         record.wbc_status.append(result.wbc.status if result.wbc else "")
-        if controller.reference is not None and result.mode == ControllerMode.TRACKING:
+        if controller.reference is not None and result.mode in (ControllerMode.TRACKING, ControllerMode.SAFE_STANCE):
             ref = controller.reference.sample(result.reference_time_s)
             record.reference_base_position.append(ref.base_position)
             record.reference_base_quat.append(_quat(ref.base_rotation))
