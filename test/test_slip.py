@@ -7,6 +7,8 @@ off. The controller must see the slip, end the reference with StopCode.SLIPPED a
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -20,7 +22,9 @@ from rebar_planner.core.control.reference import (
     two_bar_crawl_footholds,
 )
 from rebar_planner.core.control.slip import SlipDetector, SlipLimits
+from rebar_planner.core.plan_check import read_plan
 from rebar_planner.core.sim import RebarSim
+from rebar_planner.recovery import RecoveryParameters, restep_then_plan
 
 LEFT_BAR, RIGHT_BAR = 7, 5  # case1's along-x bars at y = 1.05 and y = 0.75
 FEET = np.array([[0.7, 1.05, 0.03], [0.7, 0.75, 0.03], [0.4, 1.05, 0.03], [0.4, 0.75, 0.03]])
@@ -108,3 +112,26 @@ def test_a_slipping_stance_foot_ends_the_reference_in_the_safe_stance_on_four_fe
     assert sim.foot_contacts().all()  # four feet down
     assert q[2] - feet[:, 2].mean() == pytest.approx(robot.nominal_base_height_m - robot.config.foot_radius_m,
                                                      abs=0.02)  # standing at its height
+
+
+def test_a_recovery_goal_steps_a_displaced_foot_onto_the_plans_first_stance_then_follows_the_plan(robot):
+    """rebar_planner/recovery.py restep_then_plan: from where the robot stands to the plan's first knot, then
+    the plan itself, knot for knot."""
+    plan = read_plan(Path(__file__).parent / "data" / "plans" / "case1_seed0").trajectory
+    q = np.concatenate([plan.base_pose[0], plan.joint_positions[0]])
+    feet = robot.foot_positions(q)
+    assert np.allclose(feet, plan.foot_positions[0], atol=1e-3)
+    rr = robot.legs.index("RR")
+    q_slipped = q.copy()
+    q_slipped[0:3] += np.array([0.0, 0.004, 0.0])  # the base 4 mm aside: every foot is 4 mm off (< 5 mm)
+    goal = restep_then_plan(robot, q_slipped, plan, RecoveryParameters())
+    assert not (~goal.contact[: goal.knots - plan.knots]).any()  # within the tolerance: no foot steps
+    assert np.allclose(goal.base_pose[0, :3], q_slipped[:3])
+    assert np.allclose(goal.joint_positions[-plan.knots:], plan.joint_positions)  # then the plan as it is
+    displaced = robot.foot_positions(q).copy()
+    displaced[rr, 1] -= 0.03  # RR slid 3 cm off its foothold
+    step = restep_reference(robot, q[:3], 0.0, displaced, plan.foot_positions[0], plan.base_pose[0, :3],
+                            RecoveryParameters().restep_tolerance_m)
+    swinging = ~step.contact
+    assert swinging[:, rr].any() and not np.delete(swinging, rr, axis=1).any()
+    assert np.allclose(step.foot_positions[-1], plan.foot_positions[0], atol=1e-9)
