@@ -51,7 +51,6 @@ from rebar_planner.nodes.spin import run_node
 PARAMETER_GROUPS: dict[str, type] = {"": ControllerParameters, "mpc.": MpcParameters, "wbc.": WbcParameters,
                                      "estimator.": EstimatorParameters}
 FEEDBACK_PERIOD_S = 0.1
-PENDING_STAMPS = 20  # incomplete states kept while their other messages may still come
 
 
 def stamp_seconds(stamp) -> float:
@@ -128,7 +127,6 @@ class ControllerNode(Node):
         self._joints: JointState | None = None
         self._imu: Imu | None = None
         self._odom: Odometry | None = None
-        self._pending: dict[int, dict] = {}  # stamp (ns) -> the state messages of it received so far
         self._last_stamp: float | None = None
         self._goal_done: Future | None = None
         self._goal_result: ExecuteTrajectory.Result | None = None
@@ -159,30 +157,15 @@ class ControllerNode(Node):
 
     # ------------------------------------------------------------------ state in, command out
     def _on_joints(self, msg: JointState) -> None:
-        self._collect("joints", msg)
+        self._joints = msg
+        self._try_tick()
 
     def _on_imu(self, msg: Imu) -> None:
-        self._collect("imu", msg)
+        self._imu = msg
+        self._try_tick()
 
     def _on_odom(self, msg: Odometry) -> None:
-        self._collect("odom", msg)
-
-    def _collect(self, kind: str, msg) -> None:
-        """Group the three state messages by stamp; tick on a stamp once all three of it are in.
-
-        Messages of several stamps may interleave when the controller falls behind a real-time sim; the
-        older incomplete stamps are dropped once a newer one completes (their periods count as skipped).
-        """
-        stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        entry = self._pending.setdefault(stamp_ns, {})
-        entry[kind] = msg
-        if len(entry) < 3:
-            while len(self._pending) > PENDING_STAMPS:
-                self._pending.pop(next(iter(self._pending)))
-            return
-        for older in [ns for ns in self._pending if ns <= stamp_ns]:
-            del self._pending[older]
-        self._joints, self._imu, self._odom = entry["joints"], entry["imu"], entry["odom"]
+        self._odom = msg
         self._try_tick()
 
     def _try_tick(self) -> None:
