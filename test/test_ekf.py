@@ -160,15 +160,21 @@ def _realistic_without_motion_capture() -> Profile:
                                wbc=dataclasses.replace(profile.wbc, hierarchy="weighted"))
 
 
-def test_the_controller_tracks_the_start_of_a_plan_on_the_ekf(robot, case1_grid):
-    """Realistic profile, no motion capture: the first steps of a roll-bounded case1 plan (4 landings)."""
-    plan = read_plan(PLANS / "case1_seed0_roll5mm").trajectory
-    errors = []
+def _estimate_errors():
+    """A list of the estimate's base position error (m) against the sim, and the on_tick that fills it."""
+    errors: list[float] = []
 
     def on_tick(sim, controller, now_s, result):
         q, _ = sim.configuration()
-        errors.append(np.linalg.norm(controller.estimator.position - q[0:3]))
+        errors.append(float(np.linalg.norm(controller.estimator.position - q[0:3])))
 
+    return errors, on_tick
+
+
+def test_the_controller_tracks_the_start_of_a_plan_on_the_ekf(robot, case1_grid):
+    """Realistic profile, no motion capture: the first steps of a roll-bounded case1 plan (4 landings)."""
+    plan = read_plan(PLANS / "case1_seed0_roll5mm").trajectory
+    errors, on_tick = _estimate_errors()
     record, _, report = run_plan_in_process(robot, case1_grid, plan, 0.5, run_s=2.6, params=NO_SLIP_DETECTION,
                                             profile=_realistic_without_motion_capture(), on_tick=on_tick)
     assert set(record["mode"]) == {"tracking"}
@@ -185,12 +191,7 @@ def test_a_whole_plan_on_the_ekf_drifts_less_than_3_cm(robot, case1_grid):
     is not repeatable run to run). Its landings are not within 5 mm of their bars (7-24 mm off): the drift moves the
     feet with the estimate. Other plans drift up to 37 mm and one run of nine fell (bench/estimation.py)."""
     plan = read_plan(PLANS / "case1_seed0_roll5mm").trajectory
-    errors = []
-
-    def on_tick(sim, controller, now_s, result):
-        q, _ = sim.configuration()
-        errors.append(np.linalg.norm(controller.estimator.position - q[0:3]))
-
+    errors, on_tick = _estimate_errors()
     record, _, report = run_plan_in_process(robot, case1_grid, plan, 0.5, settle_s=0.3, params=NO_SLIP_DETECTION,
                                             profile=_realistic_without_motion_capture(), on_tick=on_tick)
     assert set(record["mode"]) == {"tracking"}
