@@ -158,10 +158,14 @@ class Harness:
     def start(self, executable: str, name: str | None = None, parameters: dict[str, Any] | None = None,
               params_file: str | Path | None = None, remappings: dict[str, str] | None = None,
               ready_service: str | None = None, ready_topic: str | None = None,
-              timeout_s: float = 30.0, extra_args: list[str] | None = None) -> NodeProcess:
-        """Start ``executable`` and wait until ``ready_service`` / ``ready_topic`` appears (if given)."""
+              timeout_s: float = 30.0, extra_args: list[str] | None = None,
+              namespace: str = "") -> NodeProcess:
+        """Start ``executable`` (in ``namespace``, e.g. ``/robotA``; "" is the root) and wait until
+        ``ready_service`` / ``ready_topic`` (fully qualified names) appears, if given."""
         name = name or executable
         command = [str(find_executable(executable)), *(extra_args or []), "--ros-args", "-r", f"__node:={name}"]
+        if namespace:
+            command += ["-r", f"__ns:={namespace}"]
         if params_file is not None:
             command += ["--params-file", str(params_file)]
         for key, value in (parameters or {}).items():
