@@ -172,7 +172,8 @@ class Harness:
             command += ["-p", parameter_argument(key, value)]
         for source, target in (remappings or {}).items():
             command += ["-r", f"{source}:={target}"]
-        return self.start_command(command, name, ready_service, ready_topic, timeout_s)
+        log_name = f"{namespace.strip('/').replace('/', '.')}.{name}" if namespace else name
+        return self.start_command(command, log_name, ready_service, ready_topic, timeout_s)
 
     def start_command(self, command: list[str], name: str, ready_service: str | None = None,
                       ready_topic: str | None = None, timeout_s: float = 30.0) -> NodeProcess:
