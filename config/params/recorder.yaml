@@ -2,24 +2,23 @@
 /**:
   ros__parameters:
     bag_path: ""                 # "" -> ./rosbag2_YYYY_MM_DD-HH_MM_SS, like ros2 bag record
-    topics:                      # every topic of the project; those that appear later are picked up
-      - /rebar_grid
-      - /rebar_grid/markers
-      - /torso_path
-      - /contact_plan
-      - /contact_plan/markers
-      - /whole_body_trajectory
-      - /joint_states
-      - /imu
-      - /odom
-      - /joint_command
+    topics:                      # every topic of the project, relative to the recorder's namespace; those that appear later are picked up
+      - rebar_grid
+      - rebar_grid/markers
+      - torso_path
+      - contact_plan
+      - contact_plan/markers
+      - whole_body_trajectory
+      - joint_states
+      - imu
+      - odom
+      - joint_command
       - /clock
-      - /controller/state
-      - /trial_report
-      - /tf
-      - /tf_static
-      - /robot_description
-      - /diagnostics
+      - trial_report
+      - tf
+      - tf_static
+      - robot_description
+      - diagnostics
     all_topics: false            # true: record every topic that has a publisher
     discovery_period_s: 0.1      # s, graph polling for new topics
     flush_period_s: 1.0          # s, at most this much data is lost if the recorder is killed

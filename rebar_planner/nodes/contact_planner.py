@@ -171,14 +171,14 @@ class ContactPlannerNode(Node):
 
         inputs = MutuallyExclusiveCallbackGroup()
         jobs = ReentrantCallbackGroup()
-        self.create_subscription(RebarGridMsg, "/rebar_grid", self._on_grid, LATCHED, callback_group=inputs)
-        self.create_subscription(PathMsg, "/torso_path", self._on_torso_path, LATCHED, callback_group=inputs)
-        self._plan_pub = self.create_publisher(ContactPlan, "/contact_plan", LATCHED)
-        self._markers_pub = self.create_publisher(MarkerArray, "/contact_plan/markers", LATCHED)
-        self._trajectory_pub = self.create_publisher(WholeBodyTrajectory, "/whole_body_trajectory", LATCHED)
-        self._report_pub = self.create_publisher(TrialReport, "/trial_report", RELIABLE)
-        self.create_service(PlanTraversal, "/plan", self._on_plan, qos_profile=queue, callback_group=jobs)
-        self._action = ActionServer(self, AccumulateExperience, "/accumulate_experience", self._on_accumulate,
+        self.create_subscription(RebarGridMsg, "rebar_grid", self._on_grid, LATCHED, callback_group=inputs)
+        self.create_subscription(PathMsg, "torso_path", self._on_torso_path, LATCHED, callback_group=inputs)
+        self._plan_pub = self.create_publisher(ContactPlan, "contact_plan", LATCHED)
+        self._markers_pub = self.create_publisher(MarkerArray, "contact_plan/markers", LATCHED)
+        self._trajectory_pub = self.create_publisher(WholeBodyTrajectory, "whole_body_trajectory", LATCHED)
+        self._report_pub = self.create_publisher(TrialReport, "trial_report", RELIABLE)
+        self.create_service(PlanTraversal, "plan", self._on_plan, qos_profile=queue, callback_group=jobs)
+        self._action = ActionServer(self, AccumulateExperience, "accumulate_experience", self._on_accumulate,
                                     goal_callback=self._accept_goal, cancel_callback=lambda _: CancelResponse.ACCEPT,
                                     callback_group=jobs, **action_qos(value("service_queue_depth")))
 

@@ -137,10 +137,10 @@ class ControllerNode(Node):
         self._qp_failures = 0  # the running (or last) goal's
         self._qp_failures_total = 0
         self._watchdog_trips = 0
-        self._command_pub = self.create_publisher(JointCommandMsg, "/joint_command", RELIABLE)
-        self.create_subscription(JointState, "/joint_states", self._on_joints, SENSOR)
-        self.create_subscription(Imu, "/imu", self._on_imu, SENSOR)
-        self.create_subscription(Odometry, "/odom", self._on_odom, SENSOR)
+        self._command_pub = self.create_publisher(JointCommandMsg, "joint_command", RELIABLE)
+        self.create_subscription(JointState, "joint_states", self._on_joints, SENSOR)
+        self.create_subscription(Imu, "imu", self._on_imu, SENSOR)
+        self.create_subscription(Odometry, "odom", self._on_odom, SENSOR)
         self.create_service(Trigger, "stand", self._on_stand)
         self.create_service(Trigger, "stop", self._on_stop)
         self._action = ActionServer(self, ExecuteTrajectory, "execute_trajectory", self._execute,

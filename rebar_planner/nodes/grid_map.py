@@ -28,8 +28,8 @@ class GridMapNode(Node):
         super().__init__("grid_map")
         self.declare_parameter("grid_file", "case1")
         self.declare_parameter("tall_obstacle_height", 0.15)  # m: boxes whose top is higher block the torso
-        self._grid_pub = self.create_publisher(RebarGridMsg, "/rebar_grid", LATCHED)
-        self._marker_pub = self.create_publisher(MarkerArray, "/rebar_grid/markers", LATCHED)
+        self._grid_pub = self.create_publisher(RebarGridMsg, "rebar_grid", LATCHED)
+        self._marker_pub = self.create_publisher(MarkerArray, "rebar_grid/markers", LATCHED)
         self.create_service(LoadGrid, "~/load_grid", self._on_load_grid)
         self.grid: RebarGrid | None = None
         grid_file = self.get_parameter("grid_file").value

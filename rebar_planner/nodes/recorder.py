@@ -21,11 +21,11 @@ from rebar_planner.bag.qos import request_for_offers
 from rebar_planner.bag.ros_interop import from_rclpy, message_class, to_rclpy
 from rebar_planner.nodes.spin import run_node
 
-# Every topic of the project (the README's node table).
+# Every topic of the project (the README's node table), relative: resolved in the recorder's namespace.
 PROJECT_TOPICS = [
-    "/rebar_grid", "/rebar_grid/markers", "/torso_path", "/contact_plan", "/contact_plan/markers",
-    "/whole_body_trajectory", "/joint_states", "/imu", "/odom", "/joint_command", "/clock",
-    "/controller/state", "/trial_report", "/tf", "/tf_static", "/robot_description", "/diagnostics",
+    "rebar_grid", "rebar_grid/markers", "torso_path", "contact_plan", "contact_plan/markers",
+    "whole_body_trajectory", "joint_states", "imu", "odom", "joint_command", "/clock",
+    "trial_report", "tf", "tf_static", "robot_description", "diagnostics",
 ]  # fmt: skip
 
 
@@ -62,7 +62,7 @@ class RecorderNode(Node):
             custom_data=custom,
         )
         self._writer: BagWriter | None = BagWriter(bag_path, options)
-        self._wanted = {t for t in p["topics"] if t}
+        self._wanted = {self.resolve_topic_name(t) for t in p["topics"] if t}
         self._all_topics = bool(p["all_topics"])
         self._depth = int(p["subscription_depth"])
         self._recording: dict[str, object] = {}

@@ -41,9 +41,9 @@ class RobotTfPublisher:
         self.data = robot.model.createData()
         self.root, edges = link_tree(robot.model)
         self._moving = [e for e in edges if not e.fixed]
-        self._tf_pub = node.create_publisher(TFMessage, "/tf", TF)
-        static_pub = node.create_publisher(TFMessage, "/tf_static", LATCHED)
-        description_pub = node.create_publisher(String, "/robot_description", LATCHED)
+        self._tf_pub = node.create_publisher(TFMessage, "tf", TF)
+        static_pub = node.create_publisher(TFMessage, "tf_static", LATCHED)
+        description_pub = node.create_publisher(String, "robot_description", LATCHED)
         description_pub.publish(String(data=robot.config.urdf_path.read_text()))
         stamp = node.get_clock().now().to_msg()
         fixed = edge_transforms(robot.model, self.data, pin.neutral(robot.model), [e for e in edges if e.fixed])

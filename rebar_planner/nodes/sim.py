@@ -144,11 +144,11 @@ class SimNode(Node):
         self.steps = 0
         self._rate_mark = (time.monotonic(), 0.0)  # (wall s, sim s) at the last diagnostics
         self._clock_pub = self.create_publisher(Clock, "/clock", 10)
-        self._joint_pub = self.create_publisher(JointState, "/joint_states", SENSOR)
-        self._imu_pub = self.create_publisher(Imu, "/imu", SENSOR)
-        self._odom_pub = self.create_publisher(Odometry, "/odom", SENSOR)
-        self.create_subscription(RebarGridMsg, "/rebar_grid", self._on_grid, LATCHED)
-        self.create_subscription(JointCommandMsg, "/joint_command", self._on_command, RELIABLE)
+        self._joint_pub = self.create_publisher(JointState, "joint_states", SENSOR)
+        self._imu_pub = self.create_publisher(Imu, "imu", SENSOR)
+        self._odom_pub = self.create_publisher(Odometry, "odom", SENSOR)
+        self.create_subscription(RebarGridMsg, "rebar_grid", self._on_grid, LATCHED)
+        self.create_subscription(JointCommandMsg, "joint_command", self._on_command, RELIABLE)
         self.create_subscription(Float64MultiArray, "~/push", self._on_push, RELIABLE)
         self.create_subscription(Float64MultiArray, "~/slip", self._on_slip, RELIABLE)
         self.create_service(Trigger, "~/reset", self._on_reset)

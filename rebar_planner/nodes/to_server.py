@@ -62,7 +62,7 @@ class ToServerNode(Node):
                                f"(solver {to_params.solver}, N = {to_params.knots}, T = {to_params.horizon_s} s)")
         self._grid: tuple[RebarGrid, str] | None = None  # the latest grid and its fingerprint, swapped as one
         self._solving = threading.Lock()
-        self.create_subscription(RebarGridMsg, "/rebar_grid", self._on_grid, LATCHED,
+        self.create_subscription(RebarGridMsg, "rebar_grid", self._on_grid, LATCHED,
                                  callback_group=MutuallyExclusiveCallbackGroup())
         service = self.get_parameter("service_name").value
         self.create_service(SolveTransition, service, self._on_request,

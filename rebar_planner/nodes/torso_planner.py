@@ -33,8 +33,8 @@ class TorsoPlannerNode(Node):
             self.declare_parameter(name, float(getattr(defaults, name)))
         self.planner: TorsoPlanner | None = None
         self._fingerprint: str | None = None
-        self._path_pub = self.create_publisher(Path, "/torso_path", LATCHED)
-        self.create_subscription(RebarGridMsg, "/rebar_grid", self._on_grid, LATCHED)
+        self._path_pub = self.create_publisher(Path, "torso_path", LATCHED)
+        self.create_subscription(RebarGridMsg, "rebar_grid", self._on_grid, LATCHED)
         self.create_service(GetPlan, "plan_torso_path", self._on_plan)
 
     def _planner_parameters(self) -> TorsoPlannerParameters:

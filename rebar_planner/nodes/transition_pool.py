@@ -88,8 +88,19 @@ class TransitionClientPool:
         self._seed = seed * 1_000_000
 
     def servers(self) -> list[str]:
-        """Names of the SolveTransition services in the graph now."""
-        return sorted(name for name, types in self._node.get_service_names_and_types() if SERVICE_TYPE in types)
+        """Names of the SolveTransition services that nodes in this node's namespace offer now: a stack under
+        ``__ns:=/robotA`` uses its own servers, never another stack's (they hold another grid)."""
+        namespace = self._node.get_namespace()
+        names: set[str] = set()
+        for node_name, node_namespace in self._node.get_node_names_and_namespaces():
+            if node_namespace != namespace:
+                continue
+            try:
+                services = self._node.get_service_names_and_types_by_node(node_name, node_namespace)
+            except RuntimeError:  # rclpy's NodeNameNonExistentError: it left the graph between the two queries
+                continue
+            names.update(name for name, types in services if SERVICE_TYPE in types)
+        return sorted(names)
 
     def _client(self, name: str):
         if name not in self._clients:
