@@ -203,6 +203,7 @@ def replan(i: int) -> PlanTraversal.Request:
 @pytest.mark.slow
 def test_a_burst_of_lookups_during_an_accumulation_is_answered_and_a_replan_gets_busy(stack_with_a_stored_plan):
     from test.support.burst import BurstClient
+    from test.support.diagnostics import DiagnosticsWatch
 
     h = stack_with_a_stored_plan
     running, stop = threading.Event(), threading.Event()
@@ -229,6 +230,16 @@ def test_a_burst_of_lookups_during_an_accumulation_is_answered_and_a_replan_gets
     assert busy.by_status() == {"BUSY": 1}
     assert busy.latency_s(100) < 2.0, busy.latency_s(100)  # at once, not after the accumulation
     assert summary["trials_completed"] >= 1 and not summary["stopped_by_time_budget"], summary
+    # /diagnostics counts the same (issue #17): /plan answers by status, trials, the store's rows.
+    watch = DiagnosticsWatch(h)
+    requests = watch.wait_for("contact_planner: plan requests", lambda v: int(v.get("answered", 0)) >= 51)
+    assert int(requests["status_OK"]) >= 50 and int(requests["status_BUSY"]) >= 1, requests
+    trials = watch.wait_for("contact_planner: trials",
+                            lambda v: int(v.get("answered", 0)) >= summary["trials_completed"])
+    assert float(trials["per_minute"]) > 0.0, trials
+    store = watch.values["contact_planner: experience store"]
+    assert int(store["store_trials"]) >= 1 + summary["trials_completed"] and int(store["store_plans"]) >= 1, store
+    watch.close()
 
 
 @pytest.mark.slow

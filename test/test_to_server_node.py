@@ -114,6 +114,7 @@ def test_a_busy_server_answers_busy_at_once_and_then_solves(servers):
     from rebar_planner.core.status import TransitionStatus
     from rebar_planner.core.to.example_lead import straight_lead
     from test.support.burst import BurstClient
+    from test.support.diagnostics import DiagnosticsWatch
 
     h = servers
     robot = RobotModel.from_yaml()
@@ -124,6 +125,7 @@ def test_a_busy_server_answers_busy_at_once_and_then_solves(servers):
     deadline = time.monotonic() + 60.0
     while _grid_missing(h, request) and time.monotonic() < deadline:  # the latched grid may come a moment later
         h.spin_once(0.1)
+    watch = DiagnosticsWatch(h)
     with BurstClient(h.domain_id, SolveTransition, "/to_a/solve_transition", clients=2, threads=2) as burst:
         burst.wait_ready()
         result = burst.burst(31, lambda i: request, timeout_s=120.0)
@@ -132,6 +134,14 @@ def test_a_busy_server_answers_busy_at_once_and_then_solves(servers):
     assert statuses.count(TransitionStatus.OK) >= 1 and statuses.count(TransitionStatus.BUSY) >= 25, statuses
     solved_s = result.latency_s(50, status=TransitionStatus.OK)
     assert result.latency_s(100, status=TransitionStatus.BUSY) < solved_s  # BUSY at once, not after the solve
+    # /diagnostics counts the same answers (issue #17): by status, with solve times (the grid probe above
+    # was solved too).
+    solves = watch.wait_for("to_a: transition solves", lambda v: int(v.get("answered", 0)) >= 32, timeout_s=10.0)
+    assert int(solves["status_OK"]) == statuses.count(TransitionStatus.OK) + 1, solves
+    assert int(solves["status_BUSY"]) == statuses.count(TransitionStatus.BUSY), solves
+    assert float(solves["duration_p99_s"]) >= float(solves["duration_median_s"]) > 0.0, solves
+    assert solves["internal_errors"] == "0" and len(solves["grid_fingerprint"]) > 0, solves
+    watch.close()
     assert all(p.alive() for p in h.processes)
     h.node.destroy_publisher(publisher)
 

@@ -362,6 +362,11 @@ class ExperienceStore:
                            "infinite_cost_attempts": failed, "trials_by_run": runs})
         return {"path": str(self.path), "schema_version": self.schema_version, "experiences": scopes}
 
+    def counts(self) -> dict[str, int]:
+        """Rows held over every robot and grid (attempts, trials, plans): cheap enough for a node's diagnostics."""
+        return {table: int(self._query(f"SELECT COUNT(*) FROM {table}")[0][0])
+                for table in ("updates", "trials", "plans")}
+
     # ------------------------------------------------------------------------- JSON
 
     def export_json(self) -> dict[str, Any]:

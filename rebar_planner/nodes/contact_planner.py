@@ -13,12 +13,15 @@ re-plans when there is none, or with ``reuse_stored_plans`` false).
 Every request gets an answer: the services and the action keep ``service_queue_depth``
 requests, stored-plan lookups run concurrently with each other and with a running
 accumulation or re-plan (their own read-only store connections), and a request that needs
-the planner while another job holds it is answered BUSY at once.
+the planner while another job holds it is answered BUSY at once. ``/diagnostics`` once a
+second (wall): /plan answers and trials by status with their times and rates, and the size
+of the experience store.
 """
 
 from __future__ import annotations
 
 import math
+import sqlite3
 import threading
 import time
 from collections import OrderedDict
@@ -59,6 +62,7 @@ from rebar_planner.core.planning import (
 from rebar_planner.core.reachability import load_or_fit_reachability
 from rebar_planner.core.robot import RobotModel
 from rebar_planner.core.search import load_search_parameters
+from rebar_planner.core.service_stats import ServiceStatistics
 from rebar_planner.core.status import PlanStatus
 from rebar_planner.core.torso import TorsoPathUnreachable, TorsoPlanner
 from rebar_planner.core.trajectory import WholeBodyTrajectory as CoreTrajectory
@@ -69,6 +73,7 @@ from rebar_planner.nodes.conversions import (
     lead_to_msg,
     trajectory_to_msg,
 )
+from rebar_planner.nodes.diagnostics import ERROR, OK, WARN, DiagnosticsPublisher, diagnostic_status
 from rebar_planner.nodes.markers import foothold_markers
 from rebar_planner.nodes.qos import LATCHED, RELIABLE, SERVICE_QUEUE_DEPTH, action_qos, service_qos
 from rebar_planner.nodes.spin import run_node
@@ -178,6 +183,9 @@ class ContactPlannerNode(Node):
         self._trajectory_pub = self.create_publisher(WholeBodyTrajectory, "whole_body_trajectory", LATCHED)
         self._report_pub = self.create_publisher(TrialReport, "trial_report", RELIABLE)
         self.create_service(PlanTraversal, "plan", self._on_plan, qos_profile=queue, callback_group=jobs)
+        self._requests = ServiceStatistics()  # /plan answers
+        self._trials = ServiceStatistics()  # trials by how they ended
+        DiagnosticsPublisher(self, self._diagnostics)
         self._action = ActionServer(self, AccumulateExperience, "accumulate_experience", self._on_accumulate,
                                     goal_callback=self._accept_goal, cancel_callback=lambda _: CancelResponse.ACCEPT,
                                     callback_group=jobs, **action_qos(value("service_queue_depth")))
@@ -246,6 +254,7 @@ class ContactPlannerNode(Node):
         guided = use_torso_path and torso_path is not None
 
         def report(record: TrialRecord) -> None:
+            self._trials.record(record.end, record.search_time_s + sum(record.to_times_s))
             self._publish_lead(grid, planner, guided)
             self._report_pub.publish(trial_report_msg(record))
             on_trial(record)
@@ -339,6 +348,12 @@ class ContactPlannerNode(Node):
     def _on_plan(self, request: PlanTraversal.Request, response: PlanTraversal.Response) -> PlanTraversal.Response:
         """Answer from the store when it holds a plan, else re-plan, or BUSY at once while another job runs."""
         started = time.monotonic()
+        response = self._answer_plan(request, response, started)
+        self._requests.record(PlanStatus.of(response.status).name, time.monotonic() - started)
+        return response
+
+    def _answer_plan(self, request: PlanTraversal.Request, response: PlanTraversal.Response,
+                     started: float) -> PlanTraversal.Response:
         grid, planner, torso_path = self._snapshot(request.use_torso_path and request.use_grid_poses)
         status, message = self._validate(request, grid)
         if status == PlanStatus.OK:
@@ -501,6 +516,23 @@ class ContactPlannerNode(Node):
         response.success, response.status, response.message = True, int(PlanStatus.OK), message
         response.plan, response.trajectory = plan, msg
         return response
+
+
+    def _diagnostics(self) -> list:
+        """The grid, whether a job runs, /plan answers and trials (by status, times, rate) and the store's size."""
+        with self._state_lock:
+            grid = self._grid
+        level, message = (WARN, "no grid yet") if grid is None else (
+            OK, "planning" if self._job_lock.locked() else "idle")
+        values: dict[str, object] = {"grid": grid.name if grid else "", "job_running": self._job_lock.locked()}
+        try:
+            values.update({f"store_{table}": n for table, n in self.store.counts().items()})
+            values["store_bytes"] = self.store.path.stat().st_size
+        except (sqlite3.Error, OSError) as exc:
+            level, message = ERROR, f"experience store unreadable: {exc}"
+        return [diagnostic_status(self, "plan requests", level, message, self._requests.summary().values()),
+                diagnostic_status(self, "trials", level, message, self._trials.summary().values()),
+                diagnostic_status(self, "experience store", level, message, values)]
 
 
 def _failed(response: PlanTraversal.Response, status: PlanStatus, message: str) -> PlanTraversal.Response:

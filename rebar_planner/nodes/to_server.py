@@ -6,7 +6,9 @@ servers may run at once under different node names (``--ros-args -r __node:=...`
 request (NaN, unknown bar, grid fingerprint mismatch, inconsistent modes) is answered with
 status INVALID_REQUEST and the reason; it never stops the server. One transition is solved at a
 time: a request that arrives meanwhile is answered BUSY at once (no verdict on the transition), so
-that its client moves it to another server instead of queueing behind this one.
+that its client moves it to another server instead of queueing behind this one. ``/diagnostics``
+once a second (wall): answers by status, solve times (median, p99 of the last 200), solves per
+minute, internal errors.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from rebar_msgs_py.srv import SolveTransition
 from rebar_planner.core.grid import RebarGrid
 from rebar_planner.core.projection import ProjectionParameters
 from rebar_planner.core.robot import RobotModel
+from rebar_planner.core.service_stats import ServiceStatistics
 from rebar_planner.core.status import TransitionStatus
 from rebar_planner.core.to.parameters import TOParameters
 from rebar_planner.core.to.solve import INVALID_REQUEST, SOLVER_FAILURE, TransitionResult, TransitionSolver
@@ -36,6 +39,7 @@ from rebar_planner.nodes.conversions import (
     point_msg,
     trajectory_to_msg,
 )
+from rebar_planner.nodes.diagnostics import ERROR, OK, WARN, DiagnosticsPublisher, diagnostic_status
 from rebar_planner.nodes.qos import LATCHED, SERVICE_QUEUE_DEPTH, service_qos
 from rebar_planner.nodes.spin import run_node
 
@@ -68,6 +72,9 @@ class ToServerNode(Node):
         self.create_service(SolveTransition, service, self._on_request,
                             qos_profile=service_qos(self.get_parameter("service_queue_depth").value),
                             callback_group=ReentrantCallbackGroup())
+        self._answers = ServiceStatistics()
+        self._internal_errors = 0
+        DiagnosticsPublisher(self, self._diagnostics)
 
     def _on_grid(self, msg: RebarGridMsg) -> None:
         try:
@@ -80,12 +87,16 @@ class ToServerNode(Node):
     def _on_request(self, request: SolveTransition.Request,
                     response: SolveTransition.Response) -> SolveTransition.Response:
         """Solve, or answer BUSY at once while another request is being solved."""
+        started = time.perf_counter()
         if not self._solving.acquire(blocking=False):
-            return _busy(response)
-        try:
-            return self._on_solve(request, response)
-        finally:
-            self._solving.release()
+            response = _busy(response)
+        else:
+            try:
+                response = self._on_solve(request, response)
+            finally:
+                self._solving.release()
+        self._answers.record(TransitionStatus.of(response.status).name, time.perf_counter() - started)
+        return response
 
     def _on_solve(self, request: SolveTransition.Request,
                   response: SolveTransition.Response) -> SolveTransition.Response:
@@ -98,6 +109,7 @@ class ToServerNode(Node):
         except (MessageError, ValueError, KeyError) as exc:
             return _invalid(response, str(exc).strip("'\""))
         except Exception as exc:  # a solver fault is an answer, never a crash
+            self._internal_errors += 1
             self.get_logger().error(f"transition solve failed: {exc!r}")
             response.success, response.status, response.cost = False, int(SOLVER_FAILURE), math.inf
             response.message = f"internal error: {exc!r}"
@@ -114,6 +126,18 @@ class ToServerNode(Node):
         if fingerprint != ours:
             raise ValueError(f"grid fingerprint mismatch: request {fingerprint!r}, server {ours!r}")
         return grid
+
+    def _diagnostics(self) -> list:
+        """Answers by status, solve times and rate; WARN without a grid, ERROR after an internal error."""
+        state = self._grid
+        level, message = (WARN, "no grid yet") if state is None else (OK, "solving" if self._solving.locked()
+                                                                       else "idle")
+        if self._internal_errors:
+            level, message = ERROR, f"{message}; {self._internal_errors} internal solver errors"
+        solves = self._answers.summary()
+        return [diagnostic_status(self, "transition solves", level, message, {
+            **solves.values(), "internal_errors": self._internal_errors,
+            "grid_fingerprint": state[1] if state else "", "solver": self.solver.params.solver})]
 
 
 def _busy(response: SolveTransition.Response) -> SolveTransition.Response:
