@@ -4,7 +4,11 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
+
+if not os.environ.get("DISPLAY"):  # MuJoCo's offscreen rendering (rebar bag render, demo's video) needs EGL then
+    os.environ.setdefault("MUJOCO_GL", "egl")
 
 from rebar_planner.commands import CommandError
 

@@ -10,6 +10,8 @@ import pytest
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.pop("ROS_STATIC_PEERS", None)
 os.environ["FASTDDS_BUILTIN_TRANSPORTS"] = "UDPv4"  # no shared memory: see rebar_planner/harness.py
+if not os.environ.get("DISPLAY"):
+    os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen rendering (test_video.py), chosen before mujoco loads
 
 REPO = Path(__file__).resolve().parents[1]
 GRIDS = REPO / "config" / "grids"

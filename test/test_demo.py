@@ -368,6 +368,12 @@ def test_execution_tracks_a_hand_built_crawl_in_the_simulator_and_records_it(tmp
     assert "![tracking](tracking.png)" in text and "![joint_states_from_the_bag](joint_states.png)" in text
     for name in ("tracking", "joint_states_from_the_bag", "base_top_view_from_the_bag", "scenario_top_view"):
         assert Path(summary["figures"][name]).stat().st_size > 10_000, name
+    # The execution as an animated image, replayed from the bag (issue #17).
+    from PIL import Image
+
+    assert "![execution_video](execution.gif)" in text, summary.get("video")
+    with Image.open(summary["figures"]["execution_video"]) as gif:
+        assert gif.n_frames >= 0.9 * trajectory.duration_s * 10, gif.n_frames  # 10 frames per run second
     assert json.loads((tmp_path / "summary.json").read_text())["bag"]["topics"]["/odom"] == counts["/odom"]
 
 
@@ -381,7 +387,7 @@ def test_demo_end_to_end_accumulates_plans_executes_and_reports(tmp_path):
     assert summary["accumulation"]["trials"] == 10
     assert summary["plan"]["success"] and summary["plan"]["transitions"] > 0
     assert summary["execution"]["success"] and summary["execution"]["tracking"]["landings"]
-    for name in ("trials", "tracking", "plan_top_view", "base_top_view_from_the_bag"):
+    for name in ("trials", "tracking", "plan_top_view", "base_top_view_from_the_bag", "execution_video"):
         assert Path(summary["figures"][name]).is_file(), name
     text = (out / "report.md").read_text()
     assert "every stage succeeded" in text and "![tracking](tracking.png)" in text

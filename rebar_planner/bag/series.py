@@ -43,21 +43,24 @@ def _times_s(log_ns: list[int], stamps_ns: list[int]) -> np.ndarray:
 
 @dataclass
 class PoseSeries:
-    """Base positions over time: ``time_s`` (K,), ``xyz`` (K, 3) m."""
+    """Base poses over time: ``time_s`` (K,), ``xyz`` (K, 3) m, ``quat_xyzw`` (K, 4) (identity if not given)."""
 
     time_s: np.ndarray
     xyz: np.ndarray
+    quat_xyzw: np.ndarray | None = None
 
 
 def odometry(reader: BagReader, topic: str = "/odom") -> PoseSeries:
-    """nav_msgs/Odometry (or any message with ``pose.pose.position``) as a position series."""
-    log, stamps, points = [], [], []
+    """nav_msgs/Odometry (or any message with ``pose.pose``) as a pose series."""
+    log, stamps, points, quats = [], [], [], []
     for t, msg in decoded(reader, topic):
-        p = msg.pose.pose.position
+        p, q = msg.pose.pose.position, msg.pose.pose.orientation
         log.append(t)
         stamps.append(stamp_ns(msg))
         points.append((p.x, p.y, p.z))
-    return PoseSeries(_times_s(log, stamps), np.asarray(points, dtype=float).reshape(-1, 3))
+        quats.append((q.x, q.y, q.z, q.w))
+    return PoseSeries(_times_s(log, stamps), np.asarray(points, dtype=float).reshape(-1, 3),
+                      np.asarray(quats, dtype=float).reshape(-1, 4))
 
 
 @dataclass

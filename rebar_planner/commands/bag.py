@@ -1,4 +1,5 @@
-"""`rebar bag info|plot|reindex BAG`: what a recorded run holds, figures from it, repair after a crash."""
+"""`rebar bag info|plot|render|reindex BAG`: what a recorded run holds, figures and an animation from it,
+repair after a crash."""
 
 from __future__ import annotations
 
@@ -32,6 +33,13 @@ def register(subparsers) -> None:
         plot.add_argument(f"--{key.replace('_', '-')}-topic", default=default, dest=f"{key}_topic",
                           help=f"topic for {key.replace('_', ' ')} (default {default})")
     plot.set_defaults(func=run_plot)
+    render = actions.add_parser("render", help="an animated GIF of the run: the recorded states replayed in MuJoCo")
+    render.add_argument("bag", type=Path, metavar="BAG", help="bag directory (or one .mcap file)")
+    render.add_argument("--grid", required=True, metavar="GRID", help="the run's grid: case1..3 or a grid file")
+    render.add_argument("--out", required=True, type=Path, metavar="FILE", help="the GIF to write")
+    render.add_argument("--robot", default=None, metavar="FILE", help="robot file (default config/robot/go1.yaml)")
+    render.add_argument("--fps", type=float, default=None, help="frames per second of run time (default 10)")
+    render.set_defaults(func=run_render)
     reindex = actions.add_parser("reindex", help="rewrite metadata.yaml from the MCAP files (after a crash)")
     reindex.add_argument("bag", type=Path, metavar="BAG", help="bag directory")
     reindex.set_defaults(func=run_reindex)
@@ -120,3 +128,42 @@ def run_plot(args: argparse.Namespace) -> int:
     for name, path in report["figures"].items():
         print(f"{name}: {path}")
     return 0
+
+
+def run_render(args: argparse.Namespace) -> int:
+    """Replay the bag's /odom and /joint_states in the MuJoCo world of ``--grid`` and write a GIF."""
+    from rebar_planner.core.grid import GridError, load_grid
+    from rebar_planner.paths import grid_path
+
+    try:
+        grid = load_grid(grid_path(args.grid))
+    except (GridError, OSError) as exc:
+        raise CommandError(f"--grid: {exc}") from None
+    path = render_bag(_open(args.bag), grid, args.out, args.robot, args.fps)
+    print(f"wrote {path}")
+    return 0
+
+
+def render_bag(reader, grid, out: Path, robot_file: str | None = None, fps: float | None = None) -> Path:
+    """The animation of a bag's run (CommandError naming what is missing or why rendering failed)."""
+    from rebar_planner.bag import BagError
+    from rebar_planner.bag import series as s
+    from rebar_planner.core.robot import RobotModel
+    from rebar_planner.core.sim.video import RecordedRun, VideoParameters, render_run, save_animation
+
+    counts = {t["name"]: t["message_count"] for t in reader.summary()["topics"]}
+    missing = [t for t in (TOPICS["odom"], TOPICS["joint_states"]) if not counts.get(t)]
+    if missing:
+        raise CommandError(f"the bag has no messages on {', '.join(missing)}: nothing to render")
+    try:
+        pose, joints = s.odometry(reader, TOPICS["odom"]), s.joint_states(reader, TOPICS["joint_states"])
+    except BagError as exc:
+        raise CommandError(str(exc)) from None
+    params = VideoParameters(**({"fps": fps} if fps else {}))
+    run = RecordedRun(pose.time_s, pose.xyz, pose.quat_xyzw, joints.time_s, joints.names, joints.position)
+    try:
+        frames = render_run(RobotModel.from_yaml(robot_file), grid, run, params)
+    except Exception as exc:  # mujoco.FatalError (no OpenGL), ValueError (series that do not overlap)
+        raise CommandError(f"cannot render: {exc} (headless: MUJOCO_GL=egl, set before mujoco is imported)") from None
+    out.parent.mkdir(parents=True, exist_ok=True)
+    return save_animation(frames, out, params.fps)

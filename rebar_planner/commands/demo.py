@@ -172,6 +172,20 @@ def _bag_figures(bag_dir: Path, out: Path, figures: dict, summary: dict) -> None
         summary["bag"]["error"] = str(exc)
 
 
+def _execution_video(bag_dir: Path, grid, path: Path, figures: dict, summary: dict) -> None:
+    """The execution as an animated GIF from the bag (`rebar bag render`); a rendering failure is reported, not
+    fatal (a machine without OpenGL still gets the rest of the report)."""
+    from rebar_planner.bag import BagError, BagReader
+    from rebar_planner.commands.bag import render_bag
+
+    started = time.monotonic()
+    try:
+        figures["execution_video"] = render_bag(BagReader(bag_dir), grid, path)
+        summary["video"] = {"path": str(path), "render_s": round(time.monotonic() - started, 1)}
+    except (BagError, CommandError) as exc:
+        summary["video"] = {"error": str(exc)}
+
+
 def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
@@ -329,6 +343,8 @@ def finish(out: Path, grid, summary: dict, records: list[dict], state: dict) -> 
         figures["trials"] = path
     if state.get("recorder") is not None:
         _bag_figures(out / "bag", out, figures, summary)
+        if state.get("execution") is not None:
+            _execution_video(out / "bag", grid, out / "execution.gif", figures, summary)
     torso = summary.pop("torso_path_xy", None)
     torso_xy = np.asarray(torso) if torso else None
     if state.get("plan") is not None and state["plan"].success:
