@@ -52,17 +52,18 @@ def test_plan_without_experience_says_so(planner):
     assert "no experience yet" in response.message
 
 
-@pytest.mark.parametrize("bad", [
-    {"start": Pose2D(x=math.nan, y=0.7)},
-    {"goal": Pose2D(x=1.0, y=math.inf)},
-    {"timeout": -1.0},
-    {"start": Pose2D(x=9.0, y=0.7), "goal": Pose2D(x=1.6, y=0.7)},
+@pytest.mark.parametrize("bad, named", [
+    ({"start": Pose2D(x=math.nan, y=0.7)}, "start.x = nan"),
+    ({"goal": Pose2D(x=1.0, y=math.inf)}, "goal.y = inf"),
+    ({"timeout": -1.0}, "timeout = -1.0 (negative)"),
+    ({"start": Pose2D(x=9.0, y=0.7), "goal": Pose2D(x=1.6, y=0.7)}, "start (9.0, 0.7) is off the mat"),
 ])
-def test_bad_requests_get_invalid_request_and_the_node_survives(planner, bad):
+def test_bad_requests_get_invalid_request_naming_the_field_and_the_node_survives(planner, bad, named):
     wait_for_grid(planner)
     fields = {"use_grid_poses": False, "start": Pose2D(x=0.4, y=0.75), "goal": Pose2D(x=1.6, y=0.75), **bad}
     response = plan(planner, **fields)
     assert response.status == INVALID, response.message
+    assert named in response.message, response.message
     assert wait_for_grid(planner).status == NO_EXPERIENCE  # still serving
 
 

@@ -381,9 +381,13 @@ class ContactPlannerNode(Node):
                 start_footholds_from_msgs(request.start_footholds, grid)
             except MessageError as exc:
                 return PlanStatus.INVALID_REQUEST, str(exc)
-        numbers = [request.timeout] + [v for _, pose in poses for v in (pose.x, pose.y, pose.theta)]
-        if not all(math.isfinite(v) for v in numbers) or request.timeout < 0.0:
-            return PlanStatus.INVALID_REQUEST, f"non-finite or negative number in the request: {numbers}"
+        numbers = {"timeout": request.timeout, **{f"{name}.{axis}": getattr(pose, axis)
+                                                  for name, pose in poses for axis in ("x", "y", "theta")}}
+        bad = [f"{field} = {value}" for field, value in numbers.items() if not math.isfinite(value)]
+        if request.timeout < 0.0:
+            bad.append(f"timeout = {request.timeout} (negative)")
+        if bad:
+            return PlanStatus.INVALID_REQUEST, f"invalid number in the request: {', '.join(bad)}"
         lo, hi = grid.extent()
         for name, pose in poses:
             if not (lo[0] <= pose.x <= hi[0] and lo[1] <= pose.y <= hi[1]):
