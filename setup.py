@@ -36,6 +36,7 @@ setup(
         (f"share/{PACKAGE}/config/params", config_files("config/params/*.yaml")),
         (f"share/{PACKAGE}/config/profiles/realistic", config_files("config/profiles/realistic/*.yaml")),
         (f"share/{PACKAGE}/config/foxglove", config_files("config/foxglove/*.json")),
+        (f"share/{PACKAGE}/launch", config_files("launch/*.launch.py")),
     ],
     install_requires=["setuptools"],
     zip_safe=False,

@@ -1,4 +1,4 @@
-"""Execution in the simulator, harness side: what `rebar demo` runs after planning (DESIGN sections 1 and 6).
+"""Execution in the simulator, harness side: what `rebar demo` runs after planning (docs/architecture.md).
 
 Starts the MuJoCo ``sim`` node (lockstep) and the ``controller`` node (sim time) for a grid,
 resets the robot to the plan's own first knot (the sim's ``reset_configuration`` parameter) and
@@ -24,17 +24,19 @@ from pathlib import Path
 
 import numpy as np
 
+from rebar_planner import stacks
 from rebar_planner.core.control.controller import ControllerParameters
 from rebar_planner.core.control.fall import FallEvent, FallLimits, first_fall
 from rebar_planner.core.control.outcome import StopCode
 from rebar_planner.core.control.reference import held_end, held_start
+from rebar_planner.core.geometry import point_segment_distance
 from rebar_planner.core.grid import RebarGrid
 from rebar_planner.core.modes import LEGS
 from rebar_planner.core.robot import RobotModel
 from rebar_planner.core.sim.parameters import dataclass_from_ros_yaml
 from rebar_planner.core.tracking import TrackingReport, tracking_report
 from rebar_planner.core.trajectory import WholeBodyTrajectory
-from rebar_planner.harness import Harness, HarnessError, NodeProcess, find_executable, parameter_argument
+from rebar_planner.harness import Harness, HarnessError, NodeProcess, find_executable, parameter_argument, process_name
 from rebar_planner.paths import node_params_file
 
 SIM_RESET_SERVICE = "/sim/reset"
@@ -138,32 +140,28 @@ def package_source_root() -> Path:
     return Path(rebar_planner.__file__).resolve().parents[1]
 
 
-def start_node(harness: Harness, executable: str, parameters: dict | None = None, params_file: Path | None = None,
-               ready_service: str | None = None, ready_topic: str | None = None,
-               timeout_s: float = 60.0, params_dir: Path | None = None) -> NodeProcess:
-    """Start a node executable as ``ros2 run`` would, with its parameter file unless ``params_file`` is given
-    (``params_dir/<executable>.yaml`` if there is one, else ``config/params``); the source module
-    (``python -m``) until setup.sh installs it."""
-    params_file = params_file if params_file is not None else node_params_file(executable, params_dir)
+def start_spec(harness: Harness, spec: stacks.NodeSpec, timeout_s: float) -> NodeProcess:
+    """Start ``spec`` as ``ros2 run`` would; the source module (``python -m``) until setup.sh installs it."""
     try:
-        find_executable(executable)
+        find_executable(spec.executable)
     except HarnessError:
-        command = [sys.executable, "-m", f"rebar_planner.nodes.{executable}", "--ros-args", "-r",
-                   f"__node:={executable}"]
-        if params_file is not None:
-            command += ["--params-file", str(params_file)]
-        for key, value in (parameters or {}).items():
+        command = [sys.executable, "-m", f"rebar_planner.nodes.{spec.executable}", "--ros-args", "-r",
+                   f"__node:={spec.name}"]
+        if spec.namespace:
+            command += ["-r", f"__ns:={spec.namespace}"]
+        if spec.params_file is not None:
+            command += ["--params-file", str(spec.params_file)]
+        for key, value in spec.parameters.items():
             command += ["-p", parameter_argument(key, value)]
-        return harness.start_command(command, executable, ready_service, ready_topic, timeout_s)
-    return harness.start(executable, parameters=parameters, params_file=params_file, ready_service=ready_service,
-                         ready_topic=ready_topic, timeout_s=timeout_s)
+        return harness.start_command(command, process_name(spec.name, spec.namespace), spec.ready_service_name,
+                                     spec.ready_topic_name, timeout_s)
+    return stacks.start(harness, spec, timeout_s)
 
 
 def start_recorder(harness: Harness, bag_dir: Path, timeout_s: float = 60.0,
-                   params_dir: Path | None = None) -> NodeProcess:
+                   params_dir: Path | None = None, namespace: str = "") -> NodeProcess:
     """The recorder node writing every project topic (its recorder.yaml) into the new rosbag2 ``bag_dir``."""
-    return start_node(harness, "recorder", {"bag_path": str(bag_dir), "flush_period_s": 0.5},
-                      ready_service="/recorder/get_parameters", timeout_s=timeout_s, params_dir=params_dir)
+    return start_spec(harness, stacks.recorder_node(bag_dir, params_dir, namespace), timeout_s)
 
 
 def stop_node(harness: Harness, node: NodeProcess) -> int:
@@ -172,26 +170,17 @@ def stop_node(harness: Harness, node: NodeProcess) -> int:
 
 
 def start_execution_nodes(harness: Harness, grid_file: Path | None = None,
-                          params: ExecutionParameters | None = None, params_dir: Path | None = None) -> None:
+                          params: ExecutionParameters | None = None, params_dir: Path | None = None,
+                          namespace: str = "") -> None:
     """grid_map (when ``grid_file`` is given), sim in lockstep and controller on sim time, each with its file of
     ``params_dir`` where there is one; raise naming the one that did not come up."""
     p = params or ExecutionParameters()
-    steps: list[tuple[str, Callable[[], object]]] = []
-    if grid_file is not None:
-        steps.append(("grid_map", lambda: start_node(harness, "grid_map", {"grid_file": str(grid_file)},
-                                                     ready_service="/grid_map/load_grid",
-                                                     timeout_s=p.start_timeout_wall_s, params_dir=params_dir)))
-    steps.append(("sim", lambda: start_node(harness, "sim", {"lockstep": p.lockstep}, ready_service=SIM_RESET_SERVICE,
-                                            timeout_s=p.start_timeout_wall_s, params_dir=params_dir)))
-    steps.append(("controller", lambda: start_node(harness, "controller", {"use_sim_time": True},
-                                                   ready_service=STAND_SERVICE, timeout_s=p.start_timeout_wall_s,
-                                                   params_dir=params_dir)))
-    for name, start in steps:
+    for spec in stacks.execution_nodes(grid_file, p.lockstep, params_dir, namespace):
         try:
-            start()
+            start_spec(harness, spec, p.start_timeout_wall_s)
         except HarnessError as exc:
-            raise ExecutionError(f"{name} did not start: {str(exc).splitlines()[0]} (log in {harness.log_dir})") \
-                from None
+            raise ExecutionError(f"{spec.name} did not start: {str(exc).splitlines()[0]} "
+                                 f"(log in {harness.log_dir})") from None
 
 
 # ----------------------------------------------------------------------------- measuring
@@ -249,11 +238,8 @@ def measured_contacts(grid: RebarGrid, feet: np.ndarray, foot_radius_m: float, t
     starts = np.array([b.start for b in grid.bars])
     ends = np.array([b.end for b in grid.bars])
     radii = np.array([0.5 * b.diameter_m for b in grid.bars])
-    axis = ends - starts
     points = feet.reshape(-1, 3)
-    rel = points[:, None, :] - starts[None, :, :]
-    chi = np.clip(np.einsum("pbk,bk->pb", rel, axis) / np.einsum("bk,bk->b", axis, axis), 0.0, 1.0)
-    gap = np.linalg.norm(rel - chi[..., None] * axis[None], axis=-1) - radii[None, :] - foot_radius_m
+    gap = point_segment_distance(points[:, None, :], starts, ends) - radii[None, :] - foot_radius_m
     on_bar = gap.min(axis=1) <= tolerance_m
     on_floor = points[:, 2] - foot_radius_m <= tolerance_m
     return (on_bar | on_floor).reshape(feet.shape[:-1])

@@ -1,4 +1,4 @@
-"""Launch-free process harness (DESIGN section 6).
+"""Launch-free process harness (docs/architecture.md): what the commands and tests start nodes with.
 
 Starts node executables (the very files ``ros2 run rebar_planner <exe>`` runs) as child
 processes with ``--ros-args``, in an isolated ``ROS_DOMAIN_ID`` with localhost-only
@@ -60,6 +60,11 @@ def parameter_argument(name: str, value: Any) -> str:
     else:
         text = str(value)
     return f"{name}:={text}"
+
+
+def process_name(name: str, namespace: str = "") -> str:
+    """The harness's name of a node process (its log file's stem): ``robotA.grid_map`` in ``/robotA``."""
+    return f"{namespace.strip('/').replace('/', '.')}.{name}" if namespace else name
 
 
 class DomainLease:
@@ -172,8 +177,7 @@ class Harness:
             command += ["-p", parameter_argument(key, value)]
         for source, target in (remappings or {}).items():
             command += ["-r", f"{source}:={target}"]
-        log_name = f"{namespace.strip('/').replace('/', '.')}.{name}" if namespace else name
-        return self.start_command(command, log_name, ready_service, ready_topic, timeout_s)
+        return self.start_command(command, process_name(name, namespace), ready_service, ready_topic, timeout_s)
 
     def start_command(self, command: list[str], name: str, ready_service: str | None = None,
                       ready_topic: str | None = None, timeout_s: float = 30.0) -> NodeProcess:

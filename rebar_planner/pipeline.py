@@ -11,8 +11,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from rebar_planner.harness import Harness, HarnessError
-from rebar_planner.paths import node_params_file
+from rebar_planner import stacks
+from rebar_planner.harness import Harness, HarnessError, process_name
 
 ACCUMULATE_ACTION = "/accumulate_experience"
 PLAN_SERVICE = "/plan"
@@ -34,43 +34,29 @@ class StackOptions:
     to_server_parameters: dict[str, Any] = field(default_factory=dict)  # ROS parameters of every to_server
     contact_planner_parameters: dict[str, Any] = field(default_factory=dict)  # of the contact_planner
     params_dir: Path | None = None  # <executable>.yaml files used in place of the installed config/params ones
+    namespace: str = ""  # every node's namespace ("" the root, else e.g. /robotA)
 
 
-def to_server_service(index: int) -> str:
-    return f"/to_server_{index}/solve_transition"
+def to_server_service(index: int, namespace: str = "") -> str:
+    """The graph name of the ``index``-th TO server's SolveTransition service."""
+    return stacks.qualified(namespace, stacks.to_server_service_name(index))
+
+
+def planning_node_specs(options: StackOptions) -> list[stacks.NodeSpec]:
+    """The nodes start_planning_stack starts, in order (the launch files describe the same list)."""
+    return stacks.planning_nodes(options.grid_file, options.experience_db, options.servers, options.params_dir,
+                                 options.namespace, options.solver, options.to_server_parameters,
+                                 options.contact_planner_parameters)
 
 
 def start_planning_stack(harness: Harness, options: StackOptions) -> None:
     """Start every planning node and wait until each serves; raise PipelineError naming the one that did not."""
-    grid = str(options.grid_file)
-
-    def params_file(executable: str) -> Path | None:
-        return node_params_file(executable, options.params_dir)
-
-    steps: list[tuple[str, Callable[[], object]]] = [
-        ("grid_map", lambda: harness.start("grid_map", parameters={"grid_file": grid},
-                                           params_file=params_file("grid_map"),
-                                           ready_service="/grid_map/load_grid", timeout_s=options.start_timeout_s)),
-        ("torso_planner", lambda: harness.start("torso_planner", params_file=params_file("torso_planner"),
-                                                ready_topic="/torso_path", timeout_s=options.start_timeout_s)),
-    ]
-    for i in range(options.servers):
-        params = {**options.to_server_parameters, "service_name": to_server_service(i),
-                  **({"solver": options.solver} if options.solver else {})}
-        steps.append((f"to_server_{i}", lambda i=i, params=params: harness.start(
-            "to_server", name=f"to_server_{i}", parameters=params, params_file=params_file("to_server"),
-            ready_service=to_server_service(i), timeout_s=options.start_timeout_s)))
-    steps.append(("contact_planner", lambda: harness.start(
-        "contact_planner", parameters={**options.contact_planner_parameters,
-                                       "experience_db": str(options.experience_db)},
-        params_file=params_file("contact_planner"),
-        ready_service=PLAN_SERVICE, timeout_s=options.start_timeout_s)))
-    for name, start in steps:
+    for spec in planning_node_specs(options):
         try:
-            start()
+            stacks.start(harness, spec, options.start_timeout_s)
         except HarnessError as exc:
             reason = str(exc).splitlines()[0]
-            raise PipelineError(f"{name} did not start: {reason} (log in {harness.log_dir})") from None
+            raise PipelineError(f"{spec.name} did not start: {reason} (log in {harness.log_dir})") from None
 
 
 def accumulate(harness: Harness, trials: int, seed: int, use_torso_path: bool,
@@ -125,7 +111,7 @@ def accumulate(harness: Harness, trials: int, seed: int, use_torso_path: bool,
 
 
 def trial_record(report) -> dict:
-    """A TrialReport message as the trials.jsonl record of DESIGN section 7."""
+    """A TrialReport message as a trials.jsonl record (docs/interfaces.md)."""
     def time_or_none(value: float) -> float | None:
         return None if value != value else value  # NaN: no transition attempted
 
@@ -151,19 +137,20 @@ def plan(harness: Harness, use_torso_path: bool, timeout_s: float = 600.0):
 
 
 def restart_contact_planner(harness: Harness, experience_db: Path, timeout_s: float = 120.0,
-                            parameters: dict[str, Any] | None = None, params_dir: Path | None = None) -> None:
+                            parameters: dict[str, Any] | None = None, params_dir: Path | None = None,
+                            namespace: str = "") -> None:
     """Replace the running (or crashed) contact_planner by one on ``experience_db``, with ``parameters`` over its
     parameter file (``params_dir``'s contact_planner.yaml if there is one, else config/params)."""
+    spec = stacks.contact_planner_node(experience_db, params_dir, namespace, parameters)
     for process in list(harness.processes):
-        if process.name == "contact_planner":
+        if process.name == process_name(spec.name, spec.namespace):
             harness.stop(process)
-    # A killed node never says goodbye: its /plan lingers in the DDS graph until its lease runs
+    # A killed node never says goodbye: its plan service lingers in the DDS graph until its lease runs
     # out, and would pass for the new node's readiness (requests sent then are lost).
-    harness.spin_until(lambda: harness.node.count_services(PLAN_SERVICE) == 0, timeout_s,
-                       f"the old contact_planner's {PLAN_SERVICE} to leave the graph")
-    harness.start("contact_planner", parameters={**(parameters or {}), "experience_db": str(experience_db)},
-                  params_file=node_params_file("contact_planner", params_dir), ready_service=PLAN_SERVICE,
-                  timeout_s=timeout_s)
+    service = spec.ready_service_name
+    harness.spin_until(lambda: harness.node.count_services(service) == 0, timeout_s,
+                       f"the old contact_planner's {service} to leave the graph")
+    stacks.start(harness, spec, timeout_s)
 
 
 def trials_until(records: list[dict], consecutive: int) -> int | None:

@@ -41,7 +41,9 @@ def test_planning_stack_passes_each_nodes_params_file_under_its_overrides(tmp_pa
         assert kwargs["params_file"] == node_params_file(executable), name  # grid_map has none
     for name in ("torso_planner", "to_server_0", "contact_planner"):
         assert harness.started[name]["params_file"].is_file(), name
-    assert harness.started["to_server_1"]["parameters"]["service_name"] == pipeline.to_server_service(1)
+    # The parameter is relative (it follows a namespace); at the root it is served as to_server_service(1).
+    assert harness.started["to_server_1"]["parameters"]["service_name"] == "to_server_1/solve_transition"
+    assert harness.started["to_server_1"]["ready_service"] == pipeline.to_server_service(1)
     assert harness.started["contact_planner"]["parameters"]["experience_db"] == str(options.experience_db)
 
 
