@@ -29,7 +29,7 @@ from rebar_planner.core.control.controller import ControllerParameters
 from rebar_planner.core.control.fall import FallEvent, FallLimits, first_fall
 from rebar_planner.core.control.outcome import StopCode
 from rebar_planner.core.control.reference import held_end, held_start
-from rebar_planner.core.geometry import point_segment_distance
+from rebar_planner.core.geometry import line_distance_xy, point_segment_distance
 from rebar_planner.core.grid import RebarGrid
 from rebar_planner.core.modes import LEGS
 from rebar_planner.core.robot import RobotModel
@@ -278,13 +278,6 @@ def landing_bar(grid: RebarGrid, planned_foot: np.ndarray, foot_radius_m: float)
     return grid.bar_under(planned_foot, foot_radius_m)
 
 
-def _lateral_error_m(grid: RebarGrid, bar_id: int, foot: np.ndarray) -> float:
-    bar = grid.bar(bar_id)
-    d = bar.direction[:2] / np.linalg.norm(bar.direction[:2])
-    rel = np.asarray(foot[:2]) - bar.start[:2]
-    return float(abs(rel[0] * d[1] - rel[1] * d[0]))
-
-
 def report_of(run: MeasuredRun, grid: RebarGrid, foot_radius_m: float) -> TrackingReport:
     """core.tracking's report, each landing judged against the bar its planned foothold rests on."""
     report = tracking_report(run.time_s, run.base_position, run.base_quat, run.reference_base_position,
@@ -295,8 +288,9 @@ def report_of(run: MeasuredRun, grid: RebarGrid, foot_radius_m: float) -> Tracki
         leg = LEGS.index(landing.leg)
         planned = run.reference_foot_positions[int(np.argmin(np.abs(run.time_s - landing.planned_time_s))), leg]
         touchdown = run.foot_positions[int(np.argmin(np.abs(run.time_s - landing.touchdown_time_s))), leg]
-        bar_id = landing_bar(grid, planned, foot_radius_m)
-        landings.append(replace(landing, bar_id=bar_id, lateral_error_m=_lateral_error_m(grid, bar_id, touchdown)))
+        bar = grid.bar(landing_bar(grid, planned, foot_radius_m))
+        landings.append(replace(landing, bar_id=bar.id,
+                                lateral_error_m=float(line_distance_xy(touchdown, bar.start, bar.end))))
     return replace(report, landings=tuple(landings))
 
 

@@ -19,8 +19,9 @@ from rebar_planner import execution as ex
 from rebar_planner.core.control.fall import FallLimits
 from rebar_planner.core.control.outcome import StopCode
 from rebar_planner.core.control.reference import CrawlParameters, held_start, restep_reference
+from rebar_planner.core.geometry import stance_yaw
 from rebar_planner.core.grid import RebarGrid
-from rebar_planner.core.modes import Foothold, footholds_under_feet, stance_yaw
+from rebar_planner.core.modes import Foothold, footholds_under_feet
 from rebar_planner.core.robot import RobotModel
 from rebar_planner.core.trajectory import WholeBodyTrajectory
 from rebar_planner.harness import Harness, HarnessError

@@ -8,16 +8,10 @@ import math
 import numpy as np
 import pytest
 
+from rebar_planner.core.geometry import fit_planar_placement, stance_yaw
 from rebar_planner.core.grid import load_grid, parse_grid
-from rebar_planner.core.mode_graph import (
-    ModeGraph,
-    ModeGraphParameters,
-    NominalStance,
-    fit_planar_placement,
-    heading_offset,
-    to_base_frame,
-)
-from rebar_planner.core.modes import FOOT_ON_BAR_GAP_M, LEGS, Foothold, footholds_under_feet, stance_yaw
+from rebar_planner.core.mode_graph import ModeGraph, ModeGraphParameters, NominalStance, heading_offset, to_base_frame
+from rebar_planner.core.modes import FOOT_ON_BAR_GAP_M, LEGS, Foothold, footholds_under_feet
 
 GRIDS = __import__("pathlib").Path(__file__).resolve().parents[1] / "config" / "grids"
 

@@ -12,6 +12,7 @@ import numpy as np
 from matplotlib.patches import Polygon
 
 from rebar_planner.bag.series import GridGeometry, JointSeries, PoseSeries, ReferenceTrajectory, TrackingError
+from rebar_planner.core.geometry import rectangle_corners
 
 
 def _save(fig, path: Path) -> Path:
@@ -23,12 +24,6 @@ def _save(fig, path: Path) -> Path:
     return path
 
 
-def _box(cx: float, cy: float, sx: float, sy: float, yaw: float) -> np.ndarray:
-    corners = np.array([[-sx, -sy], [sx, -sy], [sx, sy], [-sx, sy]]) / 2
-    c, s = np.cos(yaw), np.sin(yaw)
-    return corners @ np.array([[c, s], [-s, c]]) + (cx, cy)
-
-
 def plot_top_view(path: Path, odom: PoseSeries | None, reference: ReferenceTrajectory | None,
                   torso: np.ndarray | None, grid: GridGeometry | None) -> Path:
     """Bars and obstacles (if recorded), the planned torso path, reference and measured base xy."""
@@ -36,8 +31,9 @@ def plot_top_view(path: Path, odom: PoseSeries | None, reference: ReferenceTraje
     if grid is not None:
         for (x0, y0), (x1, y1) in grid.bars:
             ax.plot([x0, x1], [y0, y1], color="saddlebrown", lw=1.0, zorder=1)
-        for box in grid.obstacles:
-            ax.add_patch(Polygon(_box(*box), closed=True, color="dimgray", alpha=0.7, zorder=2))
+        for cx, cy, sx, sy, yaw in grid.obstacles:
+            ax.add_patch(Polygon(rectangle_corners((cx, cy), (sx, sy), yaw), closed=True, color="dimgray", alpha=0.7,
+                                 zorder=2))
     if torso is not None and len(torso):
         ax.plot(torso[:, 0], torso[:, 1], "m--", lw=1.5, label="torso path", zorder=3)
     if reference is not None and len(reference.xyz):

@@ -20,6 +20,7 @@ import coal
 import numpy as np
 import yaml
 
+from rebar_planner.core.geometry import fit_planar_placement
 from rebar_planner.core.grid import RebarGrid
 from rebar_planner.core.modes import LEGS, Mode, ModeFamily
 
@@ -181,8 +182,6 @@ class ObstacleProximityPrior:
 
     def swing_paths(self, source: ModeFamily, destination: ModeFamily, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Estimated lift-off and the landing foot-centre points (n, 3) of the landing foot."""
-        from rebar_planner.core.mode_graph import fit_planar_placement  # here: a heavy import only this prior needs
-
         if self.nominal_xy is None:
             raise ValueError("swing paths need the robot's nominal foot offsets")
         swing = source.swing_leg

@@ -68,3 +68,22 @@ def point_segment_distance(points: np.ndarray, start: np.ndarray, end: np.ndarra
     """Distance (m) of each point to segment ``start -> end``, broadcast as segment_coparameter."""
     _, closest = closest_on_segment(points, start, end)
     return np.linalg.norm(np.asarray(points, dtype=float) - closest, axis=-1)
+
+
+def line_distance_xy(points: np.ndarray, start: np.ndarray, end: np.ndarray) -> np.ndarray:
+    """Distance (m), in the xy plane, of each point from the unbounded line through ``start`` and ``end``.
+
+    A foot's offset across a bar, wherever along it the foot is. Points (..., >=2), start and end (>=2,).
+    """
+    points, start, end = (np.asarray(x, dtype=float)[..., :2] for x in (points, start, end))
+    direction = (end - start) / np.linalg.norm(end - start)
+    rel = points - start
+    return np.abs(rel[..., 0] * direction[1] - rel[..., 1] * direction[0])
+
+
+def rectangle_corners(center_xy: np.ndarray, size_xy: np.ndarray, yaw_rad: float) -> np.ndarray:
+    """The four corners (4, 2) m of a rectangle of full size ``size_xy`` turned by ``yaw_rad``, counter-clockwise."""
+    hx, hy = 0.5 * float(size_xy[0]), 0.5 * float(size_xy[1])
+    local = np.array([[hx, hy], [-hx, hy], [-hx, -hy], [hx, -hy]])
+    c, s = np.cos(yaw_rad), np.sin(yaw_rad)
+    return local @ np.array([[c, -s], [s, c]]).T + np.asarray(center_xy, dtype=float)[:2]

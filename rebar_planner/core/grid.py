@@ -1,4 +1,4 @@
-"""The rebar grid: bars, obstacles, start and goal (paper section III-B, DESIGN section 7).
+"""The rebar grid: bars, obstacles, start and goal (paper section III-B; the file format in README.md).
 
 A grid is plain data loaded from a version-1 YAML file. Bars are straight segments
 ``p0 -> p1``; a point on a bar is given by its coparameter ``chi in [0, 1]`` as
@@ -18,6 +18,8 @@ from typing import Any
 import coal
 import numpy as np
 import yaml
+
+from rebar_planner.core.geometry import point_segment_distance, rectangle_corners, segment_coparameter
 
 GRID_FILE_VERSION = 1
 _POINT_RADIUS_M = 1e-9  # coal needs a sphere; a point is one of negligible radius
@@ -52,17 +54,12 @@ class Bar:
 
     def closest_coparameter(self, point: np.ndarray) -> float:
         """Coparameter of the bar-axis point closest to ``point`` (clamped to [0, 1])."""
-        d = self.end - self.start
-        chi = float(np.dot(np.asarray(point, dtype=float) - self.start, d) / np.dot(d, d))
-        return min(1.0, max(0.0, chi))
+        return float(segment_coparameter(point, self.start, self.end))
 
     def distance_to(self, point: np.ndarray) -> float | np.ndarray:
         """Distance (m) from ``point`` (3,), or from each of ``points`` (K, 3), to the bar axis segment."""
-        p = np.asarray(point, dtype=float)
-        d = self.end - self.start
-        chi = np.clip((p - self.start) @ d / np.dot(d, d), 0.0, 1.0)
-        distance = np.linalg.norm(p - (self.start + np.multiply.outer(chi, d)), axis=-1)
-        return float(distance) if p.ndim == 1 else distance
+        distance = point_segment_distance(point, self.start, self.end)
+        return float(distance) if np.ndim(point) == 1 else distance
 
 
 @dataclass(frozen=True)
@@ -88,9 +85,7 @@ class Obstacle:
 
     def footprint(self) -> np.ndarray:
         """The four xy corners of the box seen from above, counter-clockwise, m."""
-        hx, hy = 0.5 * self.size[0], 0.5 * self.size[1]
-        local = np.array([[hx, hy], [-hx, hy], [-hx, -hy], [hx, -hy]])
-        return local @ self.rotation()[:2, :2].T + self.center[:2]
+        return rectangle_corners(self.center, self.size, self.yaw_rad)
 
     def collision_object(self) -> tuple[coal.Box, coal.Transform3s]:
         """The coal shape and its placement, for GJK distance queries."""

@@ -33,8 +33,9 @@ from typing import Any, NamedTuple
 import numpy as np
 from scipy.spatial import cKDTree
 
+from rebar_planner.core.geometry import closest_on_segment, fit_planar_placement, stance_yaw, wrap_angle
 from rebar_planner.core.grid import Pose2D, RebarGrid
-from rebar_planner.core.modes import LEGS, Foothold, Mode, ModeFamily, stance_footholds, stance_yaw
+from rebar_planner.core.modes import LEGS, Foothold, Mode, ModeFamily, stance_footholds
 from rebar_planner.core.reachability import ReachabilityModel, inside_regions
 from rebar_planner.core.robot import RobotModel
 
@@ -104,28 +105,6 @@ class NominalStance:
             com_offset=np.array(com),
             foot_above_bar_m=float(robot.foot_target_above_bar(np.zeros(3), bar_diameter_m)[2]),
         )
-
-
-def fit_planar_placement(footholds_xy: np.ndarray, offsets_xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Least-squares planar rigid placement mapping ``offsets_xy`` (k, 2) onto footholds (..., k, 2).
-
-    Returns the base position (..., 2) and yaw (...,) rad (2-D Kabsch, closed form).
-    """
-    p_mean = footholds_xy.mean(axis=-2)
-    o_mean = offsets_xy.mean(axis=0)
-    p = footholds_xy - p_mean[..., None, :]
-    o = offsets_xy - o_mean
-    cross = np.sum(o[:, 0] * p[..., 1] - o[:, 1] * p[..., 0], axis=-1)
-    dot = np.sum(o[:, 0] * p[..., 0] + o[:, 1] * p[..., 1], axis=-1)
-    yaw = np.arctan2(cross, dot)
-    c, s = np.cos(yaw), np.sin(yaw)
-    base = p_mean - np.stack([c * o_mean[0] - s * o_mean[1], s * o_mean[0] + c * o_mean[1]], axis=-1)
-    return base, yaw
-
-
-def wrap_angle(angle: np.ndarray | float) -> np.ndarray:
-    """Angle(s) wrapped into [-pi, pi), rad."""
-    return (np.asarray(angle, dtype=float) + np.pi) % (2.0 * np.pi) - np.pi
 
 
 def heading_offset(yaw: np.ndarray, start_yaw: float, goal_yaw: float) -> np.ndarray:
@@ -298,10 +277,8 @@ class ModeGraph:
         c, s = math.cos(yaw), math.sin(yaw)
         off = self.stance.foot_offsets_xy
         targets = np.column_stack([x + c * off[:, 0] - s * off[:, 1], y + s * off[:, 0] + c * off[:, 1]])
-        d = (self._bar_end - self._bar_start)[:, :2]
-        rel = targets[:, None, :] - self._bar_start[None, :, :2]
-        chi = np.clip(np.einsum("lbk,bk->lb", rel, d) / np.einsum("bk,bk->b", d, d), 0.0, 1.0)
-        distance = np.linalg.norm(rel - chi[..., None] * d, axis=-1)
+        chi, closest = closest_on_segment(targets[:, None, :], self._bar_start[None, :, :2], self._bar_end[None, :, :2])
+        distance = np.linalg.norm(targets[:, None, :] - closest, axis=-1)
         nearest = np.argmin(distance, axis=1)  # in xy: the bar heights differ by a bar diameter only
         return tuple(
             Foothold(leg, int(self._bar_ids[b]), float(chi[i, b]))

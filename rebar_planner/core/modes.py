@@ -93,13 +93,6 @@ def stance_footholds(footholds: tuple[Foothold, ...] | list[Foothold]) -> tuple[
     return tuple(sorted(footholds, key=lambda f: LEGS.index(f.leg)))
 
 
-def stance_yaw(feet: np.ndarray) -> float:
-    """Yaw (rad) of the line from the rear feet's midpoint to the front feet's, feet (4, >=2) in leg order."""
-    feet = np.asarray(feet, dtype=float)
-    front, rear = feet[:2, :2].mean(axis=0), feet[2:, :2].mean(axis=0)
-    return float(np.arctan2(front[1] - rear[1], front[0] - rear[0]))
-
-
 def footholds_under_feet(grid: RebarGrid, feet_m: np.ndarray, foot_radius_m: float,
                          max_gap_m: float = FOOT_ON_BAR_GAP_M) -> tuple[Foothold, ...]:
     """Footholds of measured foot-sphere centres (4, 3), leg order: each on the bar under it, at its closest point.

@@ -19,9 +19,10 @@ from rebar_planner.core.accumulate import EdgeWeight, TransitionOutcome, Transit
 from rebar_planner.core.balance import polygon_centroid
 from rebar_planner.core.experience import mode_from_dict, mode_to_dict
 from rebar_planner.core.experience_store import StoredPlan
+from rebar_planner.core.geometry import stance_yaw
 from rebar_planner.core.grid import Pose2D, RebarGrid
 from rebar_planner.core.mode_graph import ModeGraph
-from rebar_planner.core.modes import Foothold, Lead, Mode, stance_footholds, stance_yaw
+from rebar_planner.core.modes import Foothold, Lead, Mode, stance_footholds
 from rebar_planner.core.projection import ProjectionParameters, project_to_contacts
 from rebar_planner.core.reachability import ReachabilityModel
 from rebar_planner.core.robot import RobotModel

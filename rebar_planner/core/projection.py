@@ -17,7 +17,7 @@ import numpy as np
 import pinocchio as pin
 import yaml
 
-from rebar_planner.core.modes import stance_yaw
+from rebar_planner.core.geometry import stance_yaw
 from rebar_planner.core.robot import RobotModel
 
 

@@ -45,6 +45,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
+from rebar_planner.core.geometry import point_segment_distance
 from rebar_planner.core.mode_graph import ModeGraph, ModeGraphParameters, ModeNode, Successors
 from rebar_planner.core.modes import Lead, ModeFamily
 from rebar_planner.core.reachability import ReachabilityParameters
@@ -163,12 +164,7 @@ def distance_to_polyline(points_xy: np.ndarray, path_xy: np.ndarray) -> np.ndarr
     path_xy = np.asarray(path_xy, dtype=float)
     if len(path_xy) == 1:
         return np.linalg.norm(points_xy - path_xy[0], axis=1)
-    a, b = path_xy[:-1], path_xy[1:]
-    ab = b - a
-    length2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-18)
-    t = np.clip(np.einsum("nij,ij->ni", points_xy[:, None, :] - a, ab) / length2, 0.0, 1.0)
-    closest = a + t[..., None] * ab
-    return np.sqrt(np.min(np.sum((points_xy[:, None, :] - closest) ** 2, axis=-1), axis=1))
+    return point_segment_distance(points_xy[:, None, :], path_xy[:-1], path_xy[1:]).min(axis=1)
 
 
 def _resample_polyline(path_xy: np.ndarray, spacing_m: float) -> np.ndarray:

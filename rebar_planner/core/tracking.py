@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from rebar_planner.core.geometry import line_distance_xy
 from rebar_planner.core.grid import RebarGrid
 from rebar_planner.core.modes import LEGS
 
@@ -51,13 +52,6 @@ class TrackingReport:
         return out
 
 
-def _lateral_distance(grid: RebarGrid, bar_id: int, point: np.ndarray) -> float:
-    bar = grid.bar(bar_id)
-    d = bar.direction[:2] / np.linalg.norm(bar.direction[:2])
-    rel = np.asarray(point[:2]) - bar.start[:2]
-    return float(abs(rel[0] * d[1] - rel[1] * d[0]))
-
-
 def find_landings(time_s: np.ndarray, foot_positions: np.ndarray, reference_foot_positions: np.ndarray,
                   planned_contact: np.ndarray, measured_contact: np.ndarray, grid: RebarGrid,
                   window_s: float = 0.1, legs: tuple[str, ...] = LEGS, foot_radius_m: float = 0.0) -> list[Landing]:
@@ -80,9 +74,10 @@ def find_landings(time_s: np.ndarray, foot_positions: np.ndarray, reference_foot
             below = planned - np.array([0.0, 0.0, foot_radius_m + 0.5 * grid.bar_diameter_m]) if foot_radius_m \
                 else planned
             bar = grid.nearest_bar_point(below)
+            axis = grid.bar(bar.bar_id)
             landings.append(Landing(
                 leg=legs[leg], planned_time_s=float(time_s[k]), touchdown_time_s=float(time_s[kt]), bar_id=bar.bar_id,
-                lateral_error_m=_lateral_distance(grid, bar.bar_id, foot_positions[kt, leg]),
+                lateral_error_m=float(line_distance_xy(foot_positions[kt, leg], axis.start, axis.end)),
                 position_error_m=float(np.linalg.norm(foot_positions[kt, leg] - planned))))
     return sorted(landings, key=lambda landing: landing.planned_time_s)
 

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from rebar_planner.core.geometry import closest_on_segment, segment_coparameter
 from rebar_planner.core.grid import RebarGrid
 from rebar_planner.core.modes import LEGS, Foothold
 from rebar_planner.core.robot import RobotModel
@@ -312,9 +313,7 @@ def _closest_point_in_triangle(point: np.ndarray, tri: np.ndarray) -> np.ndarray
         return point.copy()
     best, best_d = point, np.inf
     for p0, p1 in ((a, b), (b, c), (c, a)):
-        edge = p1 - p0
-        s = np.clip((point - p0) @ edge / (edge @ edge), 0.0, 1.0)
-        candidate = p0 + s * edge
+        _, candidate = closest_on_segment(point, p0, p1)
         d = float(np.linalg.norm(candidate - point))
         if d < best_d:
             best, best_d = candidate, d
@@ -457,8 +456,7 @@ def bar_stance_footholds(robot: RobotModel, grid: RebarGrid, x: float, y: float,
         nominal = np.array([x, y]) + rotation @ offset[:2]
         best: tuple[float, Foothold] | None = None
         for bar in grid.bars:
-            d = bar.end[:2] - bar.start[:2]
-            chi = float(np.clip(np.dot(nominal - bar.start[:2], d) / np.dot(d, d), 0.0, 1.0))
+            chi = float(segment_coparameter(nominal, bar.start[:2], bar.end[:2]))
             foot = robot.foot_target_above_bar(bar.point_at(chi), bar.diameter_m)
             if grid.obstacle_clearance(foot, robot.config.foot_radius_m) < obstacle_margin_m:
                 continue

@@ -13,6 +13,7 @@ import numpy as np
 import pinocchio as pin
 from scipy.spatial.transform import Rotation
 
+from rebar_planner.core.geometry import wrap_angle
 from rebar_planner.core.grid import RebarGrid
 from rebar_planner.core.modes import Mode
 from rebar_planner.core.robot import RobotModel
@@ -156,7 +157,7 @@ def dynamics_defect(robot: RobotModel, q: np.ndarray, q_next: np.ndarray, h: np.
     R = Rotation.from_quat(q[3:7]).as_matrix()
     p_dot, omega = R @ v_base_local[:3], R @ v_base_local[3:]
     euler, euler_next = (Rotation.from_quat(x[3:7]).as_euler("ZYX") for x in (q, q_next))
-    d_euler = (euler_next - euler + np.pi) % (2.0 * np.pi) - np.pi
+    d_euler = wrap_angle(euler_next - euler)
     defects = [
         h_next - h - dt_s * h_dot,
         q_next[:3] - q[:3] - dt_s * p_dot,

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import coal
 import numpy as np
 
+from rebar_planner.core.geometry import point_segment_distance
 from rebar_planner.core.grid import RebarGrid
 
 # A half-space every point satisfies: fills unused constraint slots (n = +z, far below).
@@ -32,11 +33,7 @@ class CollisionBody:
 
     def distance_lower_bound(self, points: np.ndarray, radius_m: float) -> np.ndarray:
         """A cheap lower bound (m) on the distance of spheres at ``points`` (K, 3) to the body."""
-        d = self.core_end - self.core_start
-        denom = float(d @ d)
-        t = np.zeros(len(points)) if denom == 0.0 else np.clip((points - self.core_start) @ d / denom, 0.0, 1.0)
-        nearest = self.core_start + t[:, None] * d
-        return np.linalg.norm(points - nearest, axis=1) - self.core_radius_m - radius_m
+        return point_segment_distance(points, self.core_start, self.core_end) - self.core_radius_m - radius_m
 
 
 def bar_body(grid: RebarGrid, bar_id: int) -> CollisionBody:
@@ -67,11 +64,9 @@ def swing_foot_bodies(grid: RebarGrid, landing_bar_id: int | None) -> list[Colli
 def distance_lower_bounds(bodies: list[CollisionBody], points: np.ndarray, radius_m: float) -> np.ndarray:
     """``CollisionBody.distance_lower_bound`` of every body at once: (bodies, K), m."""
     starts = np.array([body.core_start for body in bodies])[:, None, :]
-    axes = np.array([body.core_end - body.core_start for body in bodies])[:, None, :]
+    ends = np.array([body.core_end for body in bodies])[:, None, :]
     radii = np.array([body.core_radius_m for body in bodies])[:, None]
-    length2 = np.sum(axes * axes, axis=-1)
-    t = np.clip(np.sum((points[None] - starts) * axes, axis=-1) / np.where(length2 > 0.0, length2, 1.0), 0.0, 1.0)
-    return np.linalg.norm(points[None] - starts - t[..., None] * axes, axis=-1) - radii - radius_m
+    return point_segment_distance(points[None], starts, ends) - radii - radius_m
 
 
 class SphereProbe:
