@@ -13,7 +13,7 @@ from rebar_planner.core.control.controller import ControllerParameters, Locomoti
 from rebar_planner.core.control.ekf import KinematicInertialEstimator
 from rebar_planner.core.control.estimator import EstimatorParameters, StateEstimator
 from rebar_planner.core.plan_check import read_plan
-from rebar_planner.core.sim.simulator import SensorReading
+from rebar_planner.core.robot_io import SensorReading
 from rebar_planner.paths import config_path
 from test.support.lockstep_plan import Profile, run_plan_in_process
 

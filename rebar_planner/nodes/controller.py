@@ -41,7 +41,7 @@ from rebar_planner.core.control.reference import Reference
 from rebar_planner.core.control.tick_monitor import TickMonitor
 from rebar_planner.core.control.wbc import WbcParameters
 from rebar_planner.core.robot import RobotModel
-from rebar_planner.core.sim.simulator import JointCommand, SensorReading
+from rebar_planner.core.robot_io import JointCommand, SensorReading
 from rebar_planner.nodes.conversions import MessageError, ros_parameter_default, stamp_msg, trajectory_from_msg
 from rebar_planner.nodes.diagnostics import ERROR, OK, WARN, DiagnosticsPublisher, diagnostic_status
 from rebar_planner.nodes.qos import RELIABLE, SENSOR

@@ -36,7 +36,7 @@ from rebar_planner.core.control.slip import SlipDetector, SlipEvent, SlipLimits
 from rebar_planner.core.control.threads import limit_blas_threads
 from rebar_planner.core.control.wbc import WbcParameters, WbcSolution, WholeBodyController
 from rebar_planner.core.robot import RobotModel
-from rebar_planner.core.sim.simulator import JointCommand, SensorReading
+from rebar_planner.core.robot_io import JointCommand, SensorReading
 
 
 def make_estimator(robot: RobotModel, params: EstimatorParameters | None = None
@@ -68,8 +68,9 @@ class ControllerParameters:
     fallback_kp: float = 20.0  # N m/rad: joint PD to the reference while the WBC QP is infeasible
     fallback_kd: float = 1.0  # N m s/rad
     # The MPC's and WBC's friction cones (core/control/friction.py) widen to what the reference's own forces
-    # use plus a headroom, up to this. 0.5 is the TO's own cone: no plan force is out of reach, and the sim's
-    # foot-bar friction (0.6) keeps a margin for a contact normal tilted off a round bar's crest.
+    # use plus a headroom, up to this. 0.5 is above the TO's own cone (friction_coefficient 0.4, to_server.yaml):
+    # no plan force is out of reach, and the sim's foot-bar friction (0.6) keeps a margin for a contact normal
+    # tilted off a round bar's crest.
     max_reference_friction: float = 0.5
     reference_friction_headroom: float = 0.0  # added to the reference's use
     # Fall detection (core/control/fall.py) on the estimated base against the reference's, each tick while tracking:

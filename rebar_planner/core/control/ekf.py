@@ -21,7 +21,7 @@ import pinocchio as pin
 from rebar_planner.core.control.estimator import GRAVITY, EstimatorParameters, pinocchio_state
 from rebar_planner.core.control.foot_kinematics import FootKinematics, foot_kinematics, stance_base_velocities
 from rebar_planner.core.robot import RobotModel
-from rebar_planner.core.sim.simulator import SensorReading
+from rebar_planner.core.robot_io import SensorReading
 
 _N_LEGS = 4
 _N_STATE = 6 + 3 * _N_LEGS

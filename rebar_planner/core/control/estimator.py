@@ -16,7 +16,7 @@ import pinocchio as pin
 
 from rebar_planner.core.control.foot_kinematics import foot_kinematics, stance_base_velocities
 from rebar_planner.core.robot import RobotModel
-from rebar_planner.core.sim.simulator import SensorReading
+from rebar_planner.core.robot_io import SensorReading
 
 GRAVITY = np.array([0.0, 0.0, -9.81])
 

@@ -9,11 +9,14 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from rebar_planner.core.control.controller import ControllerMode, LocomotionController, TickResult
-from rebar_planner.core.sim.simulator import RebarSim
+
+if TYPE_CHECKING:  # the loop drives any simulator with this interface; control code does not import MuJoCo
+    from rebar_planner.core.sim.simulator import RebarSim
 
 
 @dataclass

@@ -37,7 +37,7 @@ from rebar_planner.core.control.hqp import SOLVED, HierarchicalQp, Hierarchy, Hq
 from rebar_planner.core.control.qp import cold_solve
 from rebar_planner.core.control.reference import ReferenceSample
 from rebar_planner.core.robot import RobotModel
-from rebar_planner.core.sim.simulator import JointCommand
+from rebar_planner.core.robot_io import JointCommand
 
 LWA = pin.LOCAL_WORLD_ALIGNED
 _SKEW_Z = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])  # [z]x: z cross (.)
@@ -65,7 +65,8 @@ class WbcParameters:
     control_period_s: float = 0.002
     # Cone of the inscribed friction polygon, below the foot-bar friction of the sim (0.6): a foot sphere rolls
     # across a thin bar as its calf turns, and the contact normal tilts with it (by ~13 degrees 6 mm off the
-    # axis), so the vertical cone needs a margin. A TO plan uses up to its own mu (0.5): the controller widens
+    # axis), so the vertical cone needs a margin. A TO plan uses up to its own mu (friction_coefficient, 0.4
+    # in to_server.yaml), which a rolled contact normal can push past 0.4 here: the controller widens
     # this per reference (ControllerParameters.max_reference_friction; set_friction).
     friction: float = 0.4
     friction_sides: int = 8  # of the polygon inscribed in the cone (at 4, the TO's pyramid, plans fell)

@@ -1,4 +1,4 @@
-"""A torque-level MuJoCo simulator of the robot on the rebar grid (DESIGN section 1).
+"""A torque-level MuJoCo simulator of the robot on the rebar grid (docs/architecture.md, execution).
 
 Joint commands follow the JointCommand message: ``effort = tau_ff + kp (q_des - q) +
 kd (dq_des - dq)``, clamped to the effort limits and re-evaluated at every physics step.
@@ -23,48 +23,11 @@ import pinocchio as pin
 
 from rebar_planner.core.grid import RebarGrid
 from rebar_planner.core.robot import RobotModel
+from rebar_planner.core.robot_io import JointCommand, SensorReading
 from rebar_planner.core.sim.parameters import SimParameters
 from rebar_planner.core.sim.world import build_world
 
 _TIME_SLACK_S = 1e-12  # a disturbance that ends at t is over at a step starting within this of t (float sums)
-
-
-@dataclass
-class JointCommand:
-    """PD + feed-forward joint command in the robot's joint order (rad, rad/s, N m, N m/rad, N m s/rad)."""
-
-    position: np.ndarray
-    velocity: np.ndarray
-    effort: np.ndarray
-    kp: np.ndarray
-    kd: np.ndarray
-
-    @classmethod
-    def zero(cls, nj: int) -> JointCommand:
-        z = np.zeros(nj)
-        return cls(z.copy(), z.copy(), z.copy(), z.copy(), z.copy())
-
-    def torques(self, q: np.ndarray, dq: np.ndarray, effort_limits: np.ndarray) -> np.ndarray:
-        """Joint torques (N m) this command asks for at joint state (q, dq), clamped to the limits."""
-        tau = self.effort + self.kp * (self.position - q) + self.kd * (self.velocity - dq)
-        return np.clip(tau, -effort_limits, effort_limits)
-
-
-@dataclass
-class SensorReading:
-    """What the robot's sensors report at one instant."""
-
-    time_s: float
-    joint_positions: np.ndarray  # rad, robot joint order
-    joint_velocities: np.ndarray  # rad/s
-    joint_efforts: np.ndarray  # N m, applied
-    imu_orientation: np.ndarray  # quaternion x y z w, world from base
-    imu_angular_velocity: np.ndarray  # rad/s, base frame
-    imu_linear_acceleration: np.ndarray  # m/s^2, base frame, specific force (reads +g at rest)
-    base_position: np.ndarray  # m, motion capture, world
-    base_orientation: np.ndarray  # quaternion x y z w, motion capture
-    base_linear_velocity: np.ndarray  # m/s, world frame (motion capture)
-    base_angular_velocity: np.ndarray  # rad/s, base frame (motion capture)
 
 
 @dataclass(frozen=True)
