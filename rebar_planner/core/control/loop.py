@@ -9,14 +9,34 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import Any, Protocol
 
 import numpy as np
 
 from rebar_planner.core.control.controller import ControllerMode, LocomotionController, TickResult
+from rebar_planner.core.robot import RobotModel
+from rebar_planner.core.robot_io import JointCommand, SensorReading
 
-if TYPE_CHECKING:  # the loop drives any simulator with this interface; control code does not import MuJoCo
-    from rebar_planner.core.sim.simulator import RebarSim
+
+class LockstepSimulator(Protocol):
+    """What the loop needs of a simulator (core/sim/simulator.py RebarSim has it): control code does not import
+    MuJoCo."""
+
+    robot: RobotModel
+    params: Any  # with control_period_s (s)
+
+    @property
+    def time_s(self) -> float: ...
+
+    def read_sensors(self) -> SensorReading: ...
+
+    def set_command(self, command: JointCommand) -> None: ...
+
+    def advance(self) -> None: ...
+
+    def configuration(self) -> tuple[np.ndarray, np.ndarray]: ...
+
+    def foot_contacts(self) -> np.ndarray: ...
 
 
 @dataclass
@@ -39,7 +59,7 @@ class LoopRecord:
         return {k: np.array(v) for k, v in self.__dict__.items()}
 
 
-def run_lockstep(sim: RebarSim, controller: LocomotionController, duration_s: float,
+def run_lockstep(sim: LockstepSimulator, controller: LocomotionController, duration_s: float,
                  record: LoopRecord | None = None, deliver_state: Callable[[float], bool] | None = None,
                  on_tick: Callable[[float, TickResult], None] | None = None, keep_record: bool = True) -> LoopRecord:
     """Run sim + controller for ``duration_s``; ``deliver_state(t)`` False withholds the state (watchdog tests).
