@@ -1,4 +1,4 @@
-"""The `rebar` command (DESIGN section 7): one console command with subcommands."""
+"""The `rebar` command (docs/architecture.md): one console command with subcommands."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-# Robot description for the planner, the TO and the controller (DESIGN section 2).
+# Robot description for the planner, the TO and the controller (docs/parameters.md).
 # Any URDF with four feet works: change the urdf path and the frame names.
 name: go1
 # "example-robot-data:" resolves inside the installed PyPI package example-robot-data.

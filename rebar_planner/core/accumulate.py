@@ -3,8 +3,8 @@
 A trial runs the graph search with the current experience to get a lead, then solves the
 lead's mode transitions in order, each from the previous one's end state, and learns from
 every attempted transition. A trial ends at the goal, at the first failed transition, or
-at the first cost above J_max. Each trial yields a record (DESIGN section 7,
-``trials.jsonl``) that is streamed to a callback and, when a store is given, committed
+at the first cost above J_max. Each trial yields a record (a line of
+``trials.jsonl``, docs/interfaces.md) that is streamed to a callback and, when a store is given, committed
 together with the trial's experience updates in one transaction, so a restarted run
 continues at the next trial index.
 
@@ -110,7 +110,7 @@ END_CANCELLED = "cancelled"
 
 @dataclass
 class TrialRecord:
-    """One trial as DESIGN section 7 writes it (times in s), plus how it ended."""
+    """One trial as a ``trials.jsonl`` line holds it (times in s, docs/interfaces.md), plus how it ended."""
 
     index: int
     reached_goal: bool

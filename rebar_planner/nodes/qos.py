@@ -1,4 +1,4 @@
-"""QoS profiles shared by the nodes (DESIGN section 4)."""
+"""QoS profiles shared by the nodes (docs/interfaces.md)."""
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 

@@ -1,4 +1,4 @@
-"""sim node: the MuJoCo simulator of the robot on the rebar grid (DESIGN section 1).
+"""sim node: the MuJoCo simulator of the robot on the rebar grid (docs/architecture.md).
 
 Subscribes ``/rebar_grid`` (latched; the world is built when it arrives) and
 ``/joint_command`` (rebar_msgs_py/JointCommand). Publishes ``/clock``, ``/joint_states``,

@@ -1,4 +1,4 @@
-"""The one ``main`` every node executable shares (STYLE.md): init, build, spin, clean up."""
+"""The one ``main`` every node executable shares: init, build, spin, clean up."""
 
 from __future__ import annotations
 

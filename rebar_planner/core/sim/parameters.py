@@ -30,7 +30,7 @@ def dataclass_from_ros_yaml(cls: type[T], path: str | Path, node_name: str = "/*
 
 @dataclass(frozen=True)
 class SimParameters:
-    """MuJoCo world and sensor settings (DESIGN section 2, tracking experiment)."""
+    """MuJoCo world and sensor settings (the tracking experiment, paper Fig. 8c; docs/parameters.md)."""
 
     timestep_s: float = 0.001  # physics step
     control_period_s: float = 0.002  # one WBC tick (500 Hz): lockstep advances by this much
