@@ -83,8 +83,9 @@ def node_action(spec: stacks.NodeSpec) -> Any:
     from launch_ros.actions import Node
 
     files = [str(spec.params_file)] if spec.params_file is not None else []
+    overrides = [dict(spec.parameters)] if spec.parameters else []
     return Node(package=stacks.PACKAGE, executable=spec.executable, name=spec.name, namespace=spec.namespace,
-                parameters=[*files, dict(spec.parameters)], output="screen")
+                parameters=[*files, *overrides], output="screen")
 
 
 def stack_description(stack: str) -> Any:

@@ -73,9 +73,11 @@ def _describe(monkeypatch, launch_file: str, arguments: dict[str, str]) -> tuple
 def _as_started(node: dict) -> tuple[str, tuple]:
     """A launch Node as (name, (executable, namespace, params file, parameters)), like the harness's record."""
     assert node["package"] == stacks.PACKAGE
-    files, overrides = node["parameters"][:-1], node["parameters"][-1]
-    assert len(files) <= 1 and isinstance(overrides, dict)
-    return node["name"], (node["executable"], node["namespace"], Path(files[0]) if files else None, overrides)
+    files = [p for p in node["parameters"] if isinstance(p, str)]
+    overrides = [p for p in node["parameters"] if isinstance(p, dict)]
+    assert node["parameters"] == files + overrides and len(files) <= 1 and len(overrides) <= 1  # file, then dict
+    return node["name"], (node["executable"], node["namespace"], Path(files[0]) if files else None,
+                          overrides[0] if overrides else {})
 
 
 class _RecordingHarness:
