@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from rebar_planner.core.geometry import fit_planar_placement, stance_yaw
+from rebar_planner.core.geometry import fit_planar_placement, stance_yaw, wrap_angle
 from rebar_planner.core.grid import load_grid, parse_grid
 from rebar_planner.core.mode_graph import ModeGraph, ModeGraphParameters, NominalStance, heading_offset, to_base_frame
 from rebar_planner.core.modes import FOOT_ON_BAR_GAP_M, LEGS, Foothold, footholds_under_feet
@@ -132,7 +132,7 @@ def _touchdown_reachable(graph, reach, points_xy, swing: int, source_yaw: float)
         return False
     if min(local[fl, 1], local[rl, 1]) - max(local[fr, 1], local[rr, 1]) < p.min_left_right_gap_m:
         return False
-    turn = abs((float(yaw) - source_yaw + np.pi) % (2 * np.pi) - np.pi)
+    turn = abs(float(wrap_angle(float(yaw) - source_yaw)))
     return turn <= p.max_yaw_step_rad and abs(float(yaw)) <= p.max_heading_offset_rad
 
 
