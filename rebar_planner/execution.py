@@ -36,7 +36,7 @@ from rebar_planner.core.robot import RobotModel
 from rebar_planner.core.sim.parameters import dataclass_from_ros_yaml
 from rebar_planner.core.tracking import TrackingReport, tracking_report
 from rebar_planner.core.trajectory import WholeBodyTrajectory
-from rebar_planner.harness import Harness, HarnessError, NodeProcess, find_executable, parameter_argument, process_name
+from rebar_planner.harness import Harness, HarnessError, NodeProcess, find_executable, process_name, ros_arguments
 from rebar_planner.paths import node_params_file
 
 SIM_RESET_SERVICE = "/sim/reset"
@@ -145,14 +145,8 @@ def start_spec(harness: Harness, spec: stacks.NodeSpec, timeout_s: float) -> Nod
     try:
         find_executable(spec.executable)
     except HarnessError:
-        command = [sys.executable, "-m", f"rebar_planner.nodes.{spec.executable}", "--ros-args", "-r",
-                   f"__node:={spec.name}"]
-        if spec.namespace:
-            command += ["-r", f"__ns:={spec.namespace}"]
-        if spec.params_file is not None:
-            command += ["--params-file", str(spec.params_file)]
-        for key, value in spec.parameters.items():
-            command += ["-p", parameter_argument(key, value)]
+        command = [sys.executable, "-m", f"rebar_planner.nodes.{spec.executable}",
+                   *ros_arguments(spec.name, spec.namespace, spec.params_file, spec.parameters)]
         return harness.start_command(command, process_name(spec.name, spec.namespace), spec.ready_service_name,
                                      spec.ready_topic_name, timeout_s)
     return stacks.start(harness, spec, timeout_s)

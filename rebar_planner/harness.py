@@ -62,6 +62,21 @@ def parameter_argument(name: str, value: Any) -> str:
     return f"{name}:={text}"
 
 
+def ros_arguments(name: str, namespace: str = "", params_file: str | Path | None = None,
+                  parameters: dict[str, Any] | None = None, remappings: dict[str, str] | None = None) -> list[str]:
+    """``--ros-args`` naming the node, its namespace, its parameter file, then parameters and remappings over it."""
+    arguments = ["--ros-args", "-r", f"__node:={name}"]
+    if namespace:
+        arguments += ["-r", f"__ns:={namespace}"]
+    if params_file is not None:
+        arguments += ["--params-file", str(params_file)]
+    for key, value in (parameters or {}).items():
+        arguments += ["-p", parameter_argument(key, value)]
+    for source, target in (remappings or {}).items():
+        arguments += ["-r", f"{source}:={target}"]
+    return arguments
+
+
 def process_name(name: str, namespace: str = "") -> str:
     """The harness's name of a node process (its log file's stem): ``robotA.grid_map`` in ``/robotA``."""
     return f"{namespace.strip('/').replace('/', '.')}.{name}" if namespace else name
@@ -168,15 +183,8 @@ class Harness:
         """Start ``executable`` (in ``namespace``, e.g. ``/robotA``; "" is the root) and wait until
         ``ready_service`` / ``ready_topic`` (fully qualified names) appears, if given."""
         name = name or executable
-        command = [str(find_executable(executable)), *(extra_args or []), "--ros-args", "-r", f"__node:={name}"]
-        if namespace:
-            command += ["-r", f"__ns:={namespace}"]
-        if params_file is not None:
-            command += ["--params-file", str(params_file)]
-        for key, value in (parameters or {}).items():
-            command += ["-p", parameter_argument(key, value)]
-        for source, target in (remappings or {}).items():
-            command += ["-r", f"{source}:={target}"]
+        command = [str(find_executable(executable)), *(extra_args or []),
+                   *ros_arguments(name, namespace, params_file, parameters, remappings)]
         return self.start_command(command, process_name(name, namespace), ready_service, ready_topic, timeout_s)
 
     def start_command(self, command: list[str], name: str, ready_service: str | None = None,

@@ -8,10 +8,11 @@ import subprocess
 import sys
 import textwrap
 import time
+from pathlib import Path
 
 import pytest
 
-from rebar_planner.harness import DomainLease, Harness, HarnessError, parameter_argument
+from rebar_planner.harness import DomainLease, Harness, HarnessError, parameter_argument, process_name, ros_arguments
 
 
 def pid_alive(pid: int) -> bool:
@@ -27,6 +28,14 @@ def test_parameter_arguments_use_rcl_yaml_syntax():
     assert parameter_argument("a", True) == "a:=true"
     assert parameter_argument("b", [1.0, 2.0]) == "b:=[1.0, 2.0]"
     assert parameter_argument("c", "case1") == "c:=case1"
+
+
+def test_ros_arguments_name_the_node_then_the_file_then_what_overrides_it():
+    assert ros_arguments("to_server_1", "/robotA", Path("/p/to_server.yaml"), {"solver": "ipopt"}, {"a": "b"}) == [
+        "--ros-args", "-r", "__node:=to_server_1", "-r", "__ns:=/robotA", "--params-file", "/p/to_server.yaml",
+        "-p", "solver:=ipopt", "-r", "a:=b"]
+    assert ros_arguments("sim") == ["--ros-args", "-r", "__node:=sim"]
+    assert process_name("sim", "/robotA/left") == "robotA.left.sim" and process_name("sim") == "sim"
 
 
 def test_domain_leases_are_exclusive():
