@@ -39,10 +39,10 @@ from rebar_planner.core.trajectory import WholeBodyTrajectory
 from rebar_planner.harness import Harness, HarnessError, NodeProcess, find_executable, process_name, ros_arguments
 from rebar_planner.paths import node_params_file
 
-SIM_RESET_SERVICE = "/sim/reset"
+SIM_RESET_SERVICE = stacks.qualified("", stacks.SIM_READY_SERVICE)  # /sim/reset at the root
 SIM_SET_PARAMETERS_SERVICE = "/sim/set_parameters"
 SIM_MUTE_SERVICE = "/sim/mute_sensors"
-STAND_SERVICE = "/stand"
+STAND_SERVICE = stacks.qualified("", stacks.CONTROLLER_READY_SERVICE)  # /stand
 STOP_SERVICE = "/stop"
 EXECUTE_ACTION = "/execute_trajectory"
 

@@ -15,7 +15,7 @@ from rebar_planner import stacks
 from rebar_planner.harness import Harness, HarnessError, process_name
 
 ACCUMULATE_ACTION = "/accumulate_experience"
-PLAN_SERVICE = "/plan"
+PLAN_SERVICE = stacks.qualified("", stacks.CONTACT_PLANNER_READY_SERVICE)  # /plan at the root
 
 
 class PipelineError(RuntimeError):
