@@ -1,4 +1,4 @@
-"""Launch-free process harness (DESIGN section 6).
+"""Launch-free process harness (docs/architecture.md): what the commands and tests start nodes with.
 
 Starts node executables (the very files ``ros2 run rebar_planner <exe>`` runs) as child
 processes with ``--ros-args``, in an isolated ``ROS_DOMAIN_ID`` with localhost-only
@@ -60,6 +60,26 @@ def parameter_argument(name: str, value: Any) -> str:
     else:
         text = str(value)
     return f"{name}:={text}"
+
+
+def ros_arguments(name: str, namespace: str = "", params_file: str | Path | None = None,
+                  parameters: dict[str, Any] | None = None, remappings: dict[str, str] | None = None) -> list[str]:
+    """``--ros-args`` naming the node, its namespace, its parameter file, then parameters and remappings over it."""
+    arguments = ["--ros-args", "-r", f"__node:={name}"]
+    if namespace:
+        arguments += ["-r", f"__ns:={namespace}"]
+    if params_file is not None:
+        arguments += ["--params-file", str(params_file)]
+    for key, value in (parameters or {}).items():
+        arguments += ["-p", parameter_argument(key, value)]
+    for source, target in (remappings or {}).items():
+        arguments += ["-r", f"{source}:={target}"]
+    return arguments
+
+
+def process_name(name: str, namespace: str = "") -> str:
+    """The harness's name of a node process (its log file's stem): ``robotA.grid_map`` in ``/robotA``."""
+    return f"{namespace.strip('/').replace('/', '.')}.{name}" if namespace else name
 
 
 class DomainLease:
@@ -163,17 +183,9 @@ class Harness:
         """Start ``executable`` (in ``namespace``, e.g. ``/robotA``; "" is the root) and wait until
         ``ready_service`` / ``ready_topic`` (fully qualified names) appears, if given."""
         name = name or executable
-        command = [str(find_executable(executable)), *(extra_args or []), "--ros-args", "-r", f"__node:={name}"]
-        if namespace:
-            command += ["-r", f"__ns:={namespace}"]
-        if params_file is not None:
-            command += ["--params-file", str(params_file)]
-        for key, value in (parameters or {}).items():
-            command += ["-p", parameter_argument(key, value)]
-        for source, target in (remappings or {}).items():
-            command += ["-r", f"{source}:={target}"]
-        log_name = f"{namespace.strip('/').replace('/', '.')}.{name}" if namespace else name
-        return self.start_command(command, log_name, ready_service, ready_topic, timeout_s)
+        command = [str(find_executable(executable)), *(extra_args or []),
+                   *ros_arguments(name, namespace, params_file, parameters, remappings)]
+        return self.start_command(command, process_name(name, namespace), ready_service, ready_topic, timeout_s)
 
     def start_command(self, command: list[str], name: str, ready_service: str | None = None,
                       ready_topic: str | None = None, timeout_s: float = 30.0) -> NodeProcess:
