@@ -14,7 +14,8 @@ from typing import Any
 from rebar_planner import stacks
 from rebar_planner.harness import Harness, HarnessError, process_name
 
-ACCUMULATE_ACTION = "/accumulate_experience"
+ACCUMULATE_ACTION_NAME = "accumulate_experience"  # relative to the stack's namespace
+ACCUMULATE_ACTION = stacks.qualified("", ACCUMULATE_ACTION_NAME)  # /accumulate_experience at the root
 PLAN_SERVICE = stacks.qualified("", stacks.CONTACT_PLANNER_READY_SERVICE)  # /plan at the root
 
 
@@ -61,8 +62,10 @@ def start_planning_stack(harness: Harness, options: StackOptions) -> None:
 
 def accumulate(harness: Harness, trials: int, seed: int, use_torso_path: bool,
                on_report: Callable[[dict], None], timeout_s: float = 3600.0,
-               stop_when: Callable[[list[dict]], bool] | None = None, cancel_grace_s: float = 180.0) -> dict:
-    """Run the AccumulateExperience action; ``on_report`` gets each trial's record as it arrives.
+               stop_when: Callable[[list[dict]], bool] | None = None, cancel_grace_s: float = 180.0,
+               namespace: str = "") -> dict:
+    """Run the AccumulateExperience action of the stack in ``namespace``; ``on_report`` gets each trial's record
+    as it arrives.
 
     When ``stop_when(records)`` turns true or ``timeout_s`` wall seconds are up, the goal is
     cancelled: the node stops after its current transition and the trials done so far count.
@@ -70,7 +73,7 @@ def accumulate(harness: Harness, trials: int, seed: int, use_torso_path: bool,
     from rclpy.action import ActionClient
     from rebar_msgs_py.action import AccumulateExperience
 
-    client = ActionClient(harness.node, AccumulateExperience, ACCUMULATE_ACTION)
+    client = ActionClient(harness.node, AccumulateExperience, stacks.qualified(namespace, ACCUMULATE_ACTION_NAME))
     try:
         harness.spin_until(client.server_is_ready, 60.0, "the accumulate_experience action")
         goal = AccumulateExperience.Goal(trials=trials, seed=seed, use_torso_path=use_torso_path)
@@ -128,12 +131,14 @@ def trial_record(report) -> dict:
     }
 
 
-def plan(harness: Harness, use_torso_path: bool, timeout_s: float = 600.0):
-    """Call the PlanTraversal service between the grid's start and goal; returns the response."""
+def plan(harness: Harness, use_torso_path: bool, timeout_s: float = 600.0, namespace: str = ""):
+    """Call the PlanTraversal service of the stack in ``namespace`` between the grid's start and goal; returns
+    the response."""
     from rebar_msgs_py.srv import PlanTraversal
 
     request = PlanTraversal.Request(use_grid_poses=True, use_torso_path=use_torso_path, timeout=timeout_s)
-    return harness.call(PlanTraversal, PLAN_SERVICE, request, timeout_s=timeout_s + 30.0)
+    service = stacks.qualified(namespace, stacks.CONTACT_PLANNER_READY_SERVICE)
+    return harness.call(PlanTraversal, service, request, timeout_s=timeout_s + 30.0)
 
 
 def restart_contact_planner(harness: Harness, experience_db: Path, timeout_s: float = 120.0,
