@@ -1,7 +1,7 @@
 """Benchmark: start-to-goal lead search on case1..3, with and without the torso path (paper IV-B, VI-B).
 
 Each query builds a fresh mode graph (so that no lazily generated mode is reused) and runs
-A* from the grid's start to its goal with the parameters of config/params/search.yaml.
+A* from the grid's start to its goal with the parameters of config/params/contact_planner.yaml.
 Baseline in the same run: the search without the torso path. Graph construction (slices,
 snapping) and the torso path itself are timed separately. Prints a table, then one JSON line.
 

@@ -47,7 +47,7 @@ def searched_lead(robot: RobotModel, grid, steps: int):
     params = load_search_parameters()
     planner = GridPlanner(grid, robot, params, load_or_fit_reachability(robot, params.reachability))
     experience = Experience.for_grid(grid, ExperienceParameters.from_yaml(
-        Path(__file__).resolve().parents[1] / "config" / "params" / "experience.yaml"), robot.nominal_foot_offsets)
+        Path(__file__).resolve().parents[1] / "config" / "params" / "contact_planner.yaml"), robot.nominal_foot_offsets)
     lead = planner.search(experience.edge_weight, plan_torso_path(grid).points_xy).lead
     lead = Lead(lead.start_footholds, lead.modes[:steps + 1], lead.cost)
     return lead.modes, planner.start_state(lead)

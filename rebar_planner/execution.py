@@ -24,14 +24,14 @@ from pathlib import Path
 
 import numpy as np
 
-from rebar_planner.core.control.controller import ControllerParameters
+from rebar_planner.core.control.controller import CONTROLLER_NODE_PARAMETERS, ControllerParameters
 from rebar_planner.core.control.fall import FallEvent, FallLimits, first_fall
 from rebar_planner.core.control.outcome import StopCode
 from rebar_planner.core.control.reference import held_end, held_start
 from rebar_planner.core.grid import RebarGrid
 from rebar_planner.core.modes import LEGS
+from rebar_planner.core.params_file import load_parameters
 from rebar_planner.core.robot import RobotModel
-from rebar_planner.core.sim.parameters import dataclass_from_ros_yaml
 from rebar_planner.core.tracking import TrackingReport, tracking_report
 from rebar_planner.core.trajectory import WholeBodyTrajectory
 from rebar_planner.harness import Harness, HarnessError, NodeProcess, find_executable, parameter_argument
@@ -318,7 +318,8 @@ def controller_fall_limits(params_dir: Path | None = None) -> FallLimits:
     """The controller's fall limits from the parameter file it is started with (start_node's choice for
     ``params_dir``), else the core defaults: the measured base is judged by the controller's own limits."""
     path = node_params_file("controller", params_dir)
-    params = dataclass_from_ros_yaml(ControllerParameters, path) if path is not None else ControllerParameters()
+    params = load_parameters(ControllerParameters, path, ignore=CONTROLLER_NODE_PARAMETERS) if path is not None \
+        else ControllerParameters()
     return params.fall_limits
 
 

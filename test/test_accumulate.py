@@ -250,12 +250,10 @@ def test_no_lead_ends_the_run(grid, tmp_path):
 
 
 def test_parameters_come_from_the_yaml_file():
-    params = AccumulateParameters.from_yaml(ROOT / "config" / "params" / "experience.yaml")
-    assert params.cost_max > 0.0 and params.run_name
+    params = AccumulateParameters.from_yaml(ROOT / "config" / "params" / "contact_planner.yaml")
+    assert params == AccumulateParameters()  # the file lists the default J_max; the rest is per request
     with pytest.raises(ValueError, match="cost_max"):
         AccumulateParameters(cost_max=0.0)
-    with pytest.raises(ValueError, match="boolean"):
-        AccumulateParameters.from_mapping({"use_torso_path": "maybe"})
 
 
 def test_records_stream_to_trials_jsonl(grid, tmp_path):

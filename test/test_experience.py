@@ -24,7 +24,7 @@ from rebar_planner.core.modes import Mode, ModeFamily
 
 ROOT = Path(__file__).resolve().parents[1]
 CASE1 = ROOT / "test" / "data" / "experience_grid.yaml"  # fixed layout: the tests name its obstacles
-PARAMS_FILE = ROOT / "config" / "params" / "experience.yaml"
+PARAMS_FILE = ROOT / "config" / "params" / "contact_planner.yaml"
 
 # A walking step on case 1: along-x bars 4 (y = 0.60 m) and 6 (y = 0.90 m), chi = x / 2 m.
 SOURCE = ModeFamily((("FR", 4), ("RL", 6), ("RR", 4)), "FL")

@@ -43,7 +43,7 @@ CASE1 = ROOT / "config" / "grids" / "case1.yaml"
 TRANSITIONS = 3
 MU = float(yaml.safe_load((ROOT / "config/params/to_server.yaml").read_text())["/**"]["ros__parameters"]
            ["friction_coefficient"])
-FOOTFALL = tuple(load_search_parameters(ROOT / "config/params/search.yaml").mode_graph.footfall_sequence)
+FOOTFALL = tuple(load_search_parameters(ROOT / "config/params/contact_planner.yaml").mode_graph.footfall_sequence)
 
 
 def write_plan_dir(out: Path, lead: Lead, grid, segments: list[WholeBodyTrajectory]) -> Path:

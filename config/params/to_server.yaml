@@ -31,7 +31,7 @@
     warm_start_cache: 256            # last solution per edge, reused as the first attempt's initial guess
     warm_start_coparameter_digits: 4
     balance_com: true                # x_des keeps the CoM over the stance triangles
-    cost_max: 10000.0                # J_max
+    cost_max: 1000.0                 # J_max, the contact planner's trial.cost_max too
     tolerance: 1.0e-6
     dual_tolerance: 1.0e-2
     weight_momentum: 0.1

@@ -22,7 +22,7 @@ def register(subparsers) -> None:
     parser.add_argument("--to-params", type=Path, help="to_server parameters: friction coefficient mu, gravity "
                                                        "(default config/params/to_server.yaml)")
     parser.add_argument("--search-params", type=Path, help="search parameters: footfall sequence "
-                                                           "(default config/params/search.yaml)")
+                                                           "(default config/params/contact_planner.yaml)")
     parser.set_defaults(func=run)
 
 
@@ -44,7 +44,7 @@ def _grid_for(spec: str | None, fingerprint: str):
 
 
 def run(args: argparse.Namespace) -> int:
-    from rebar_planner.core.experience import read_ros_parameters
+    from rebar_planner.core.params_file import read_ros_parameters
     from rebar_planner.core.plan_check import PlanFileError, check_plan, read_plan
     from rebar_planner.core.robot import RobotModel
     from rebar_planner.core.search import load_search_parameters
@@ -54,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
         plan = read_plan(args.plan_dir)
         grid = _grid_for(args.grid, plan.grid_fingerprint)
         to_params = read_ros_parameters(args.to_params or config_path("params", "to_server.yaml"))
-        footfall = load_search_parameters(args.search_params or config_path("params", "search.yaml")) \
+        footfall = load_search_parameters(args.search_params or config_path("params", "contact_planner.yaml")) \
             .mode_graph.footfall_sequence
         robot = RobotModel.from_yaml(args.robot)
         report = check_plan(plan, grid, robot, float(to_params["friction_coefficient"]), tuple(footfall),

@@ -16,7 +16,7 @@ def register(subparsers) -> None:
     parser.add_argument("--out", required=True, type=Path, help="output directory")
     parser.add_argument("--robot", type=Path, default=None, help="robot YAML file (default config/robot/go1.yaml)")
     parser.add_argument("--params", type=Path, default=None,
-                        help="search parameters (default config/params/search.yaml)")
+                        help="search parameters (default config/params/contact_planner.yaml)")
     parser.add_argument("--cache-dir", type=Path, default=None,
                         help="reachability cache to refresh (default ~/.cache/rebar_planner)")
     parser.set_defaults(func=run)

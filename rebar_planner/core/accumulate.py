@@ -29,10 +29,12 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from rebar_planner.core.experience import Experience, read_ros_parameters
+from rebar_planner.core.experience import Experience
 from rebar_planner.core.experience_store import ExperienceKey, ExperienceStore, StoredPlan
 from rebar_planner.core.grid import RebarGrid
 from rebar_planner.core.modes import Lead, Mode, ModeFamily
+from rebar_planner.core.params_doc import param
+from rebar_planner.core.params_file import load_parameters
 from rebar_planner.core.status import TransitionStatus
 from rebar_planner.core.trajectory import WholeBodyTrajectory
 
@@ -70,9 +72,9 @@ class TransitionSolver(Protocol):
 class AccumulateParameters:
     """Trial-loop settings; the paper uses J_max without giving its value (ours: 1000)."""
 
-    cost_max: float = 1000.0  # J_max: an attempt above it ends the trial
-    use_torso_path: bool = True
-    run_name: str = "default"  # trials are numbered per robot, grid and run name
+    cost_max: float = param(1000.0, "J_max: a transition cost above it ends the trial", low=0.0)
+    use_torso_path: bool = param(True, "the search follows the torso path (per request)")
+    run_name: str = param("default", "trials are numbered per robot, grid and run name (per request)")
 
     def __post_init__(self) -> None:
         if math.isnan(self.cost_max) or self.cost_max <= 0.0:
@@ -81,15 +83,10 @@ class AccumulateParameters:
             raise ValueError("run_name must not be empty")
 
     @classmethod
-    def from_mapping(cls, mapping: dict[str, Any]) -> AccumulateParameters:
-        """Build from a parameter mapping; other keys are ignored."""
-        kinds = {"cost_max": float, "use_torso_path": _boolean, "run_name": str}
-        return cls(**{k: kinds[k](v) for k, v in mapping.items() if k in kinds})
-
-    @classmethod
     def from_yaml(cls, path: str | Path) -> AccumulateParameters:
-        """Read ``/**: ros__parameters:`` (config/params/experience.yaml)."""
-        return cls.from_mapping(read_ros_parameters(path))
+        """Read the ``trial`` group of the contact planner's parameter file (config/params/contact_planner.yaml);
+        ``use_torso_path`` and ``run_name`` are per request, not in the file."""
+        return load_parameters(cls, path, "trial")
 
 
 def _boolean(value: Any) -> bool:

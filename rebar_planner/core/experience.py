@@ -12,16 +12,17 @@ attempted coparameter z_e and weighted by the attempt's deviation from the edge'
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
 import coal
 import numpy as np
-import yaml
 
 from rebar_planner.core.grid import RebarGrid
 from rebar_planner.core.modes import LEGS, Mode, ModeFamily
+from rebar_planner.core.params_doc import param
+from rebar_planner.core.params_file import load_parameters
 
 EdgeKey = tuple[ModeFamily, ModeFamily]
 
@@ -31,18 +32,21 @@ class ExperienceParameters:
     """Experience settings. The paper gives the form of eqs. 10-12 and the uniform prior
     0.01 (section VI-A) but not w1, w2, w3 or sigma; those defaults are ours."""
 
-    penalty_w1: float = 1.0  # penalty of an infinite cost (eq. 10)
-    penalty_w2: float = 0.01  # 1/J: cost scale of the tanh
-    penalty_w3: float = 0.1  # penalty offset inside the tanh
-    rbf_sigma: float = 0.02  # standard deviation of each RBF, in coparameter units (eq. 11); 0.05 generalised
-    # a success to untried neighbouring footholds, which the next search then picked and failed on
-    initial_mean_penalty: float = 0.5  # mean penalty assumed before any attempt at all
-    prior: str = "uniform"  # "uniform" or "obstacle"
-    uniform_prior: float = 0.01  # paper section VI-A
-    obstacle_prior_scale: float = 0.5  # added prior where the transition touches an obstacle
-    obstacle_prior_range_m: float = 0.10  # clearance beyond which an obstacle adds nothing
-    foot_radius_m: float = 0.02  # foot sphere radius (Go1)
-    clearance_resolution_m: float = 0.01  # spacing of the precomputed clearances (along bars, swing field)
+    penalty_w1: float = param(1.0, "penalty of an infinite cost: delta = w1 tanh(w2 J + w3) (eq. 10)", low=0.0)
+    penalty_w2: float = param(0.01, "cost scale of the penalty's tanh, 1/J (eq. 10)", low=0.0)
+    penalty_w3: float = param(0.1, "offset inside the penalty's tanh (eq. 10)", low=0.0)
+    # 0.05 generalised a success to untried neighbouring footholds, which the next search then picked and failed on
+    rbf_sigma: float = param(0.02, "RBF standard deviation, coparameter units (eq. 11)", low=0.0)
+    initial_mean_penalty: float = param(
+        0.5, "mean penalty an RBF weight is measured against before any attempt (eq. 12)", low=0.0)
+    # the paper's uniform prior found no path in 500 trials, this one did
+    prior: str = param("obstacle", "prior of D: uniform (uniform_prior everywhere) or obstacle (near obstacles)",
+                       choices=("uniform", "obstacle"))
+    uniform_prior: float = param(0.01, "D's prior everywhere (paper: 0.01)", low=0.0)
+    obstacle_prior_scale: float = param(0.5, "prior added where a transition touches an obstacle", low=0.0)
+    obstacle_prior_range_m: float = param(0.10, "clearance beyond which an obstacle adds nothing, m", low=0.0)
+    foot_radius_m: float = param(0.02, "foot sphere radius, m", low=0.0)
+    clearance_resolution_m: float = param(0.01, "spacing of the precomputed clearances, m", low=0.0)
 
     def __post_init__(self) -> None:
         for name in ("penalty_w1", "penalty_w2", "penalty_w3", "rbf_sigma", "obstacle_prior_range_m",
@@ -58,28 +62,9 @@ class ExperienceParameters:
             raise ValueError(f"experience parameter prior must be 'uniform' or 'obstacle', got {self.prior!r}")
 
     @classmethod
-    def from_mapping(cls, mapping: dict[str, Any]) -> ExperienceParameters:
-        """Build from a parameter mapping; keys that are not experience parameters are ignored."""
-        names = {f.name for f in fields(cls)}
-        return cls(**{key: value if key == "prior" else float(value) for key, value in mapping.items() if key in names})
-
-    @classmethod
     def from_yaml(cls, path: str | Path) -> ExperienceParameters:
-        """Read ``/**: ros__parameters:`` (config/params/experience.yaml)."""
-        return cls.from_mapping(read_ros_parameters(path))
-
-
-def read_ros_parameters(path: str | Path) -> dict[str, Any]:
-    """The ``ros__parameters`` mapping of a ROS 2 parameter file (the ``/**`` section)."""
-    with open(path, encoding="utf-8") as f:
-        data = yaml.safe_load(f) or {}
-    try:
-        params = data["/**"]["ros__parameters"]
-    except (KeyError, TypeError):
-        raise ValueError(f"{path}: expected a '/**: ros__parameters:' mapping") from None
-    if not isinstance(params, dict):
-        raise ValueError(f"{path}: ros__parameters must be a mapping, got {params!r}")
-    return params
+        """Read the ``experience`` group of config/params/contact_planner.yaml (the contact planner's file)."""
+        return load_parameters(cls, path, "experience")
 
 
 def penalty(cost_j: float | np.ndarray, params: ExperienceParameters | None = None) -> np.ndarray:

@@ -35,29 +35,37 @@ from scipy.spatial import cKDTree
 
 from rebar_planner.core.grid import Pose2D, RebarGrid
 from rebar_planner.core.modes import LEGS, Foothold, Mode, ModeFamily, stance_footholds, stance_yaw
+from rebar_planner.core.params_doc import param
 from rebar_planner.core.reachability import ReachabilityModel, inside_regions
 from rebar_planner.core.robot import RobotModel
 
 
 @dataclass(frozen=True)
 class ModeGraphParameters:
-    """Graph construction parameters (config/params/search.yaml, key ``mode_graph``)."""
+    """Graph construction parameters (config/params/contact_planner.yaml, group ``mode_graph``)."""
 
-    footfall_sequence: tuple[str, ...] = ("RL", "FL", "RR", "FR")  # which foot swings after which
-    slice_width_m: float = 0.05  # length of one coparameter slice along a bar
-    goal_tolerance_m: float = 0.05  # xy distance of the nominal CoM to the goal CoM
-    distinct_stance_bars: bool = True  # the landing foot's bar differs from the other stance feet's (paper III-B)
-    max_com_step_m: float = 0.15  # a transition moves the nominal CoM at most this far in xy
-    min_foot_separation_m: float = 0.12  # a landing foot keeps this far (xy) from the feet on the ground
-    min_front_rear_gap_m: float = 0.2  # at touch-down, front feet stay this far ahead of rear feet (base x)
-    min_left_right_gap_m: float = 0.15  # ... and left feet this far left of right feet (base y)
-    max_yaw_step_rad: float = 0.25  # the fitted torso yaw turns at most this much per transition
-    max_heading_offset_rad: float = 0.35  # ... and stays this close to the arc from the start to the goal yaw
-    min_bar_clearance_m: float = 0.005  # a foothold's foot sphere keeps this far from every other bar
-    min_obstacle_clearance_m: float = 0.003  # ... and this far from every obstacle (no footholds under one)
+    footfall_sequence: tuple[str, ...] = param(("RL", "FL", "RR", "FR"), "which foot swings after which")
+    slice_width_m: float = param(0.05, "coparameter slice length along a bar, m", low=0.0)
+    goal_tolerance_m: float = param(0.05, "goal: nominal CoM within this (xy) of the goal CoM, m", low=0.0)
+    distinct_stance_bars: bool = param(True, "a landing foot does not share a bar with the other stance feet")
+    max_com_step_m: float = param(0.15, "a transition moves the nominal CoM at most this far, m", low=0.0)
+    min_foot_separation_m: float = param(0.12, "a landing foot keeps this far (xy) from the feet on the ground, m",
+                                         low=0.0)
+    min_front_rear_gap_m: float = param(0.2, "at touch-down, front feet stay this far ahead of the rear feet, m",
+                                        low=0.0)
+    min_left_right_gap_m: float = param(0.15, "at touch-down, left feet stay this far left of the right feet, m",
+                                        low=0.0)
+    max_yaw_step_rad: float = param(0.25, "the fitted torso yaw turns at most this much per transition, rad", low=0.0)
+    max_heading_offset_rad: float = param(
+        0.35, "the torso yaw stays this close to the arc from the start to the goal yaw, rad", low=0.0)
+    min_bar_clearance_m: float = param(0.005, "a foothold's foot sphere keeps this far from every other bar, m",
+                                       low=0.0)
+    min_obstacle_clearance_m: float = param(0.003, "a foothold's foot sphere keeps this far from every obstacle, m",
+                                            low=0.0)
     # A given start foothold (the robot's stance after a slip) too close to another bar slides along its bar,
     # at most this far, to the nearest point clear of it: the robot re-steps there (rebar_planner/recovery.py).
-    start_slide_m: float = 0.01
+    start_slide_m: float = param(0.01, "a given start foothold near a crossing slides along its bar up to this, m",
+                                 low=0.0)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any] | None) -> ModeGraphParameters:

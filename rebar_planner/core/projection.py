@@ -15,9 +15,10 @@ from typing import Any
 
 import numpy as np
 import pinocchio as pin
-import yaml
 
 from rebar_planner.core.modes import stance_yaw
+from rebar_planner.core.params_doc import param
+from rebar_planner.core.params_file import load_parameters
 from rebar_planner.core.robot import RobotModel
 
 
@@ -25,20 +26,20 @@ from rebar_planner.core.robot import RobotModel
 class ProjectionParameters:
     """Gauss-Newton settings, sampling spread and the base bounds a projection must meet."""
 
-    max_iterations: int = 60
-    damping: float = 1e-4  # Levenberg-Marquardt term added to J^T J
-    max_step: float = 0.2  # largest tangent step (m or rad) per iteration
-    tolerance_m: float = 1e-7  # largest foot residual accepted
-    sample_base_xy_std_m: float = 0.02
-    sample_base_height_std_m: float = 0.01
-    sample_base_angle_std_rad: float = 0.03
-    sample_joint_std_rad: float = 0.05
-    min_base_height_m: float = 0.18  # above the mean foot-contact height
-    max_base_height_m: float = 0.40
-    max_tilt_rad: float = 0.35  # roll and pitch
+    max_iterations: int = param(60, "Gauss-Newton iterations of a contact projection", low=1)
+    damping: float = param(1e-4, "Levenberg-Marquardt term added to J^T J", low=0.0)
+    max_step: float = param(0.2, "largest tangent step per iteration, m or rad", low=0.0)
+    tolerance_m: float = param(1e-7, "largest foot residual accepted, m", low=0.0)
+    sample_base_xy_std_m: float = param(0.02, "sampled base xy spread, m", low=0.0)
+    sample_base_height_std_m: float = param(0.01, "sampled base height spread, m", low=0.0)
+    sample_base_angle_std_rad: float = param(0.03, "sampled base angle spread, rad", low=0.0)
+    sample_joint_std_rad: float = param(0.05, "sampled joint spread, rad", low=0.0)
+    min_base_height_m: float = param(0.18, "least base height above the mean foot contact height, m", low=0.0)
+    max_base_height_m: float = param(0.40, "largest base height above the mean foot contact height, m", low=0.0)
+    max_tilt_rad: float = param(0.35, "largest base roll and pitch, rad", low=0.0)
     # Metric of the least-norm steps: a base roll or pitch (rad) costs this many times a base
     # translation (m) or a joint angle (rad), so the body shifts rather than tilts to reach.
-    base_tilt_weight: float = 100.0
+    base_tilt_weight: float = param(100.0, "step metric: a base roll/pitch costs this times a shift", low=0.0)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> ProjectionParameters:
@@ -50,11 +51,8 @@ class ProjectionParameters:
 
     @classmethod
     def from_yaml(cls, path: str | Path, key: str = "projection") -> ProjectionParameters:
-        """Read the ``key`` section of a ROS parameter file (``/**: ros__parameters:``) or plain YAML."""
-        data = yaml.safe_load(Path(path).read_text()) or {}
-        if "/**" in data:
-            data = data["/**"].get("ros__parameters", {})
-        return cls.from_dict(data.get(key, {}))
+        """Read the ``key`` group of a parameter file (config/params/to_server.yaml)."""
+        return load_parameters(cls, path, key)
 
 
 DEFAULT_PARAMETERS = ProjectionParameters()

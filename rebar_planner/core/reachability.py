@@ -26,6 +26,7 @@ import pinocchio as pin
 from scipy.optimize import brentq, differential_evolution
 from scipy.special import gammaln
 
+from rebar_planner.core.params_doc import param
 from rebar_planner.core.robot import RobotModel
 
 DEFAULT_CACHE_DIR = Path("~/.cache/rebar_planner")
@@ -45,21 +46,25 @@ class OutlierRules:
     ``max_extension_fraction`` of the leg's longest sampled hip-to-foot distance.
     """
 
-    lateral_margin_m: float = 0.03
-    longitudinal_margin_m: float = 0.05
-    min_knee_height_m: float = 0.03
-    max_extension_fraction: float = 0.75  # 0.85 let leads stretch stances until the TO sank the base
+    lateral_margin_m: float = param(0.03, "a kept foot stays this far on its own side of the body centre line, m")
+    longitudinal_margin_m: float = param(
+        0.05, "a kept foot stays this far in its own (front / rear) half of the body, m")
+    min_knee_height_m: float = param(0.03, "a kept sample's knee is this far above the ground, m")
+    # 0.85 let leads stretch stances until the TO sank the base
+    max_extension_fraction: float = param(0.75, "hip-to-foot distance / the longest sampled one, at most",
+                                          low=0.0, high=1.0)
 
 
 @dataclass(frozen=True)
 class ReachabilityParameters:
     """Sampling and fitting parameters; defaults follow the paper (epsilon = 1 cm)."""
 
-    epsilon_m: float = 0.01  # foot sphere within this distance of the ground plane
-    samples_per_leg: int = 40000
-    coverage: float = 0.99  # fraction of kept samples the superquadric must enclose
-    exponent_bounds: tuple[float, float] = (1.0, 8.0)  # bounds on a and b
-    seed: int = 0
+    epsilon_m: float = param(0.01, "samples with the foot within this of the ground are kept, m", low=0.0)
+    samples_per_leg: int = param(40000, "uniform joint samples per leg", low=100)
+    coverage: float = param(0.99, "the superquadric encloses at least this fraction of the kept samples",
+                            low=0.5, high=1.0)
+    exponent_bounds: tuple[float, float] = param((1.0, 8.0), "bounds on the superquadric exponents a, b")
+    seed: int = param(0, "joint sampling seed", low=0)
     outliers: OutlierRules = field(default_factory=OutlierRules)
 
     @classmethod

@@ -40,13 +40,14 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 from scipy.spatial import cKDTree
 
 from rebar_planner.core.mode_graph import ModeGraph, ModeGraphParameters, ModeNode, Successors
 from rebar_planner.core.modes import Lead, ModeFamily
+from rebar_planner.core.params_doc import param
+from rebar_planner.core.params_file import read_ros_parameters
 from rebar_planner.core.reachability import ReachabilityParameters
 
 EdgeWeight = Callable[[ModeFamily, ModeFamily, np.ndarray, np.ndarray], np.ndarray]
@@ -65,18 +66,19 @@ class SearchBudgetExceeded(GoalUnreachable):
 
 @dataclass(frozen=True)
 class SearchParameters:
-    """Edge weights and budgets (config/params/search.yaml, key ``search``)."""
+    """Edge weights and budgets (config/params/contact_planner.yaml, group ``search``)."""
 
-    w_D: float = 1.0  # noqa: N815 - the paper's symbol; weight of the experience distribution D
-    w_d: float = 1.0  # weight of the CoM distance, per m
-    w_tau: float = 1.0  # weight of the deviation from the torso path, per m
+    # ours (the paper gives none): D reaches ~1 after failures
+    w_D: float = param(0.2, "weight of the experience distribution D (eq. 6)", low=0.0, live=True)  # noqa: N815
+    w_d: float = param(1.0, "weight of the CoM distance, per m (eq. 6)", low=0.0, live=True)
+    w_tau: float = param(1.0, "weight of the deviation from the torso path, per m (eq. 6)", low=0.0, live=True)
     # epsilon >= 1 inflates h: lead cost <= epsilon * optimal. 1 is the paper's exact A*, which on
     # the full case grids expands 10^4+ modes (the D and torso terms are not in h); 2.5 finds a lead
     # in tens of expansions.
-    heuristic_weight: float = 3.0
-    field_resolution_m: float = 0.025  # cell size of the torso cost-to-go grid
-    max_expansions: int = 50000
-    time_budget_s: float = 10.0
+    heuristic_weight: float = param(3.0, "epsilon: lead cost <= epsilon * optimal; 1 = exact A*", low=1.0, live=True)
+    field_resolution_m: float = param(0.025, "cell size of the torso cost-to-go grid, m", low=0.0, live=True)
+    max_expansions: int = param(50000, "A* expansions before the search gives up", low=1, live=True)
+    time_budget_s: float = param(10.0, "A* time budget, s", low=0.0, live=True)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any] | None) -> SearchParameters:
@@ -107,7 +109,7 @@ class SearchParameters:
 
 @dataclass(frozen=True)
 class DiscretePlannerParameters:
-    """The three parameter groups of config/params/search.yaml."""
+    """The three discrete-planner groups of config/params/contact_planner.yaml."""
 
     reachability: ReachabilityParameters
     mode_graph: ModeGraphParameters
@@ -115,27 +117,17 @@ class DiscretePlannerParameters:
 
 
 def default_search_file() -> Path:
-    """config/params/search.yaml of the source tree or the installed share directory."""
+    """config/params/contact_planner.yaml of the source tree or the installed share directory."""
     from rebar_planner.paths import config_path
 
-    return config_path("params", "search.yaml")
+    return config_path("params", "contact_planner.yaml")
 
 
 def load_search_parameters(path: str | Path | None = None) -> DiscretePlannerParameters:
-    """Read config/params/search.yaml (plain or ``/**: ros__parameters:`` form)."""
+    """The ``reachability``, ``mode_graph`` and ``search`` groups of the contact planner's parameter file
+    (config/params/contact_planner.yaml, the file its node takes)."""
     path = Path(path) if path is not None else default_search_file()
-    try:
-        data = yaml.safe_load(path.read_text()) or {}
-    except (OSError, yaml.YAMLError) as exc:
-        raise ValueError(f"{path}: cannot read search parameters ({exc})") from None
-    for key in ("/**", "ros__parameters"):
-        if isinstance(data, dict) and key in data:
-            data = data[key]
-    if not isinstance(data, dict):
-        raise ValueError(f"{path}: expected a mapping of parameter groups, got {data!r}")
-    unknown = sorted(set(data) - {"reachability", "mode_graph", "search"})
-    if unknown:
-        raise ValueError(f"{path}: unknown parameter group {unknown[0]!r}")
+    data = read_ros_parameters(path)
     try:
         return DiscretePlannerParameters(
             ReachabilityParameters.from_dict(data.get("reachability")),

@@ -23,6 +23,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from rebar_planner.core.grid import Obstacle, RebarGrid
+from rebar_planner.core.params_doc import param
 
 
 class TorsoPathUnreachable(ValueError):
@@ -33,13 +34,14 @@ class TorsoPathUnreachable(ValueError):
 class TorsoPlannerParameters:
     """Torso planner parameters (config/params/torso_planner.yaml)."""
 
-    point_spacing_m: float = 0.05  # spacing of the sampled points along each bar
-    tau_m: float = 0.15  # edges join points closer than this (paper: tau = 0.15 m)
-    tall_obstacle_height_m: float = 0.15  # obstacles whose top is above this block the torso
-    body_half_width_m: float = 0.15  # inflation of tall obstacles by the body footprint
-    influence_m: float = 0.3  # clearance below which the edge weight grows
-    proximity_gain: float = 2.0  # weight growth at zero clearance from a tall obstacle, relative to the length
-    low_obstacle_gain: float = 0.2  # the same near a low (foot-level) obstacle: the feet, not the torso, avoid those
+    point_spacing_m: float = param(0.05, "spacing of the points sampled along each bar, m", low=0.0)
+    tau_m: float = param(0.15, "edges join points closer than this, m (paper: tau = 0.15)", low=0.0)
+    tall_obstacle_height_m: float = param(0.15, "obstacles whose top is above this block the torso, m", low=0.0)
+    body_half_width_m: float = param(0.15, "inflation of tall obstacles by the body footprint half-width, m", low=0.0)
+    influence_m: float = param(0.3, "clearance below which an edge's weight grows, m", low=0.0)
+    proximity_gain: float = param(2.0, "weight growth at zero clearance from a tall obstacle", low=0.0)
+    # the same near a low (foot-level) obstacle: the feet, not the torso, avoid those
+    low_obstacle_gain: float = param(0.2, "weight growth at zero clearance from a foot-level obstacle", low=0.0)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any] | None) -> TorsoPlannerParameters:

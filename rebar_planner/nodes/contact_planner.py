@@ -22,7 +22,7 @@ import math
 import threading
 import time
 from collections import OrderedDict
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -48,6 +48,7 @@ from rebar_planner.core.accumulate import (
 from rebar_planner.core.experience import ExperienceParameters
 from rebar_planner.core.experience_store import ExperienceKey, ExperienceStore
 from rebar_planner.core.grid import GridError, Pose2D, RebarGrid
+from rebar_planner.core.mode_graph import ModeGraphParameters
 from rebar_planner.core.modes import Foothold, stance_footholds
 from rebar_planner.core.planning import (
     GridPlanner,
@@ -56,9 +57,9 @@ from rebar_planner.core.planning import (
     plan_from_store,
     plan_query,
 )
-from rebar_planner.core.reachability import load_or_fit_reachability
+from rebar_planner.core.reachability import ReachabilityParameters, load_or_fit_reachability
 from rebar_planner.core.robot import RobotModel
-from rebar_planner.core.search import load_search_parameters
+from rebar_planner.core.search import DiscretePlannerParameters, SearchParameters
 from rebar_planner.core.status import PlanStatus
 from rebar_planner.core.torso import TorsoPathUnreachable, TorsoPlanner
 from rebar_planner.core.trajectory import WholeBodyTrajectory as CoreTrajectory
@@ -70,6 +71,7 @@ from rebar_planner.nodes.conversions import (
     trajectory_to_msg,
 )
 from rebar_planner.nodes.markers import foothold_markers
+from rebar_planner.nodes.parameters import NodeParameters
 from rebar_planner.nodes.qos import LATCHED, RELIABLE, SERVICE_QUEUE_DEPTH, action_qos, service_qos
 from rebar_planner.nodes.spin import run_node
 from rebar_planner.nodes.transition_pool import (
@@ -78,7 +80,6 @@ from rebar_planner.nodes.transition_pool import (
     NoTransitionServer,
     TransitionClientPool,
 )
-from rebar_planner.paths import config_path
 
 NAN = float("nan")
 STORED_ANSWERS_KEPT = 16  # converted stored plans kept for lookups (about 1 MB each), least recently used dropped
@@ -119,38 +120,42 @@ class ContactPlannerNode(Node):
 
     def __init__(self) -> None:
         super().__init__("contact_planner")
-        p = self.declare_parameter
-        p("robot_file", "")
-        p("search_params_file", "")
-        p("experience_params_file", "")
-        p("experience_db", "")
-        p("reachability_cache_dir", "")
-        p("plan_timeout", 600.0)  # s, default PlanTraversal budget
-        p("plan_attempts", 3)  # trials a PlanTraversal may run before it reports the failure
-        # TO solves (fresh seeds) a PlanTraversal tries per transition before its trial fails; accumulation
-        # trials end at the first failed solve, as in the paper.
-        p("plan_transition_attempts", 3)
-        # A PlanTraversal answers with the lowest-cost plan an earlier trial took to the same goal (from the
-        # same start, with the same torso-path use) when the store holds one; false: it always re-plans.
-        p("reuse_stored_plans", True)
-        p("solver", "")  # TO method requested from the servers; "" = theirs
-        p("server_discovery_timeout", 30.0)  # s
-        p("transition_timeout", 300.0)  # s, one SolveTransition call (BUSY answers and lost servers retried within)
-        p("transition_retry_backoff_s", RETRY_BACKOFF_S)  # first wait when every TO server answered BUSY
-        p("transition_retry_backoff_max_s", RETRY_BACKOFF_MAX_S)  # the waits double up to this
-        p("service_queue_depth", SERVICE_QUEUE_DEPTH)  # requests (and answers) /plan and the action keep
-        p("input_timeout", 10.0)  # s a request waits for a grid or torso path still on its way
+        declared = NodeParameters(self)
+        p = declared.declare_plain
+        p("robot_file", "", "robot description file; empty: config/robot/go1.yaml")
+        p("experience_db", "", "experience store (SQLite); empty: ~/.local/share/rebar_planner/experience.sqlite")
+        p("reachability_cache_dir", "", "reachability fit cache; empty: ~/.cache/rebar_planner")
+        # Read per request: live.
+        p("plan_timeout", 600.0, "PlanTraversal budget when the request gives 0, s", low=0.0, live=True)
+        p("plan_attempts", 3, "trials a PlanTraversal may run before it reports the failure", low=1, live=True)
+        # Accumulation trials end at the first failed solve, as in the paper.
+        p("plan_transition_attempts", 3, "TO solves (fresh seeds) a PlanTraversal tries per transition before its "
+          "trial fails", low=1, live=True)
+        p("reuse_stored_plans", True, "answer PlanTraversal with the lowest-cost stored plan to the same goal (same "
+          "start, same torso-path use); false: always re-plan", live=True)
+        p("input_timeout", 10.0, "a request waits this long for a grid or torso path still on its way, s", low=0.0,
+          live=True)
+        p("solver", "", "TO method requested from the servers; empty: theirs", choices=("", "sqp", "ipopt", "fatrop"))
+        p("server_discovery_timeout", 30.0, "wait for a SolveTransition server, s", low=0.0)
+        p("transition_timeout", 300.0, "one SolveTransition call, BUSY answers and lost servers retried within, s",
+          low=0.0)
+        p("transition_retry_backoff_s", RETRY_BACKOFF_S, "first wait when every TO server answered BUSY, s", low=0.0)
+        p("transition_retry_backoff_max_s", RETRY_BACKOFF_MAX_S, "the BUSY waits double up to this, s", low=0.0)
+        p("service_queue_depth", SERVICE_QUEUE_DEPTH, "requests (and answers) /plan and the action keep", low=1)
         value = lambda name: self.get_parameter(name).value  # noqa: E731
 
         self.robot = RobotModel.from_yaml(value("robot_file") or None)
-        self.search_params = load_search_parameters(value("search_params_file") or config_path("params",
-                                                                                              "search.yaml"))
+        # The search weights are live: a set applies to the next search; the graph and reachability need a restart.
+        self.search_params = DiscretePlannerParameters(
+            declared.declare(ReachabilityParameters, "reachability."),
+            declared.declare(ModeGraphParameters, "mode_graph."),
+            declared.declare(SearchParameters, "search.", on_change=self._on_search_parameters))
         cache = value("reachability_cache_dir") or None
         self.reachability = (load_or_fit_reachability(self.robot, self.search_params.reachability, cache)
                              if cache else load_or_fit_reachability(self.robot, self.search_params.reachability))
-        experience_file = value("experience_params_file") or config_path("params", "experience.yaml")
-        self.experience_params = ExperienceParameters.from_yaml(experience_file)
-        self.cost_max = AccumulateParameters.from_yaml(experience_file).cost_max  # J_max
+        self.experience_params = declared.declare(ExperienceParameters, "experience.")
+        trial = declared.declare(AccumulateParameters, "trial.", exclude=("use_torso_path", "run_name"))
+        self.cost_max = trial.cost_max  # J_max; the torso-path use and the run name are per request
         db = Path(value("experience_db")).expanduser() if value("experience_db") else default_experience_db()
         db.parent.mkdir(parents=True, exist_ok=True)
         self.store = ExperienceStore(db)  # thread-safe: lookups read on their own read-only connections
@@ -181,6 +186,13 @@ class ContactPlannerNode(Node):
         self._action = ActionServer(self, AccumulateExperience, "/accumulate_experience", self._on_accumulate,
                                     goal_callback=self._accept_goal, cancel_callback=lambda _: CancelResponse.ACCEPT,
                                     callback_group=jobs, **action_qos(value("service_queue_depth")))
+
+    def _on_search_parameters(self, search: SearchParameters) -> None:
+        """A live change of the search weights or budgets: the next search uses them."""
+        with self._state_lock:
+            self.search_params = replace(self.search_params, search=search)
+            if self._planner is not None:
+                self._planner.params = self.search_params
 
     # ------------------------------------------------------------------ inputs
 

@@ -20,7 +20,6 @@ QP failures, watchdog trips and the controller's mode. Publishes the estimated r
 
 from __future__ import annotations
 
-import dataclasses
 import time
 
 import numpy as np
@@ -42,14 +41,13 @@ from rebar_planner.core.control.tick_monitor import TickMonitor
 from rebar_planner.core.control.wbc import WbcParameters
 from rebar_planner.core.robot import RobotModel
 from rebar_planner.core.sim.simulator import JointCommand, SensorReading
-from rebar_planner.nodes.conversions import MessageError, ros_parameter_default, stamp_msg, trajectory_from_msg
+from rebar_planner.nodes.conversions import MessageError, stamp_msg, trajectory_from_msg
 from rebar_planner.nodes.diagnostics import ERROR, OK, WARN, DiagnosticsPublisher, diagnostic_status
+from rebar_planner.nodes.parameters import NodeParameters
 from rebar_planner.nodes.qos import RELIABLE, SENSOR
 from rebar_planner.nodes.robot_tf import RobotTfPublisher
 from rebar_planner.nodes.spin import run_node
 
-PARAMETER_GROUPS: dict[str, type] = {"": ControllerParameters, "mpc.": MpcParameters, "wbc.": WbcParameters,
-                                     "estimator.": EstimatorParameters}
 FEEDBACK_PERIOD_S = 0.1
 
 
@@ -103,27 +101,21 @@ class ControllerNode(Node):
 
     def __init__(self) -> None:
         super().__init__("controller")
-        self.declare_parameter("robot_file", "")
-        self.declare_parameter("tf_period_s", 0.02)  # s (node clock): /tf of the estimated robot; 0: none
-        self.declare_parameter("world_frame", "map")  # the frame /tf_static places the estimate's odom frame in
-        groups = {}
-        for prefix, cls in PARAMETER_GROUPS.items():
-            defaults = cls()
-            values = {}
-            for f in dataclasses.fields(cls):
-                if prefix == "wbc." and f.name == "control_period_s":
-                    continue  # one WBC period: the controller's own
-                self.declare_parameter(prefix + f.name, ros_parameter_default(getattr(defaults, f.name)))
-                value = self.get_parameter(prefix + f.name).value
-                values[f.name] = tuple(value) if isinstance(getattr(defaults, f.name), tuple) else value
-            groups[prefix] = values
-        params = ControllerParameters(**groups[""])
-        robot_file = self.get_parameter("robot_file").value or None  # empty: the default robot
-        self.robot = RobotModel.from_yaml(robot_file)
-        self.controller = LocomotionController(
-            self.robot, params, MpcParameters(**groups["mpc."]),
-            WbcParameters(**groups["wbc."], control_period_s=params.wbc_period_s),
-            EstimatorParameters(**groups["estimator."]))
+        declared = NodeParameters(self)
+        robot_file = declared.declare_plain("robot_file", "", "robot description file; empty: config/robot/go1.yaml")
+        self._tf_period_s = float(declared.declare_plain(
+            "tf_period_s", 0.02, "period of /tf of the estimated robot (node clock), s; 0: no /tf", low=0.0))
+        world_frame = declared.declare_plain("world_frame", "map",
+                                             "the frame /tf_static places the estimate's odom frame in")
+        # Gains, weights and limits are live: a change is applied to the running controller (retune).
+        params = declared.declare(ControllerParameters, on_change=lambda p: self.controller.retune(params=p))
+        mpc = declared.declare(MpcParameters, "mpc.", on_change=lambda p: self.controller.retune(mpc_params=p))
+        wbc = declared.declare(WbcParameters, "wbc.", exclude=("control_period_s",),  # one period: the controller's
+                               fixed={"control_period_s": params.wbc_period_s},
+                               on_change=lambda p: self.controller.retune(wbc_params=p))
+        estimator = declared.declare(EstimatorParameters, "estimator.")
+        self.robot = RobotModel.from_yaml(robot_file or None)  # empty: the default robot
+        self.controller = LocomotionController(self.robot, params, mpc, wbc, estimator)
         self._joints: JointState | None = None
         self._imu: Imu | None = None
         self._odom: Odometry | None = None
@@ -147,9 +139,7 @@ class ControllerNode(Node):
                                     goal_callback=self._on_goal, cancel_callback=lambda _: CancelResponse.ACCEPT)
         self.create_timer(params.state_timeout_s / 4.0, self._watchdog)
         DiagnosticsPublisher(self, self._diagnostics)
-        self._tf_period_s = float(self.get_parameter("tf_period_s").value)
-        self._tf = RobotTfPublisher(self, self.robot, self.get_parameter("world_frame").value) \
-            if self._tf_period_s > 0.0 else None
+        self._tf = RobotTfPublisher(self, self.robot, world_frame) if self._tf_period_s > 0.0 else None
         self._last_tf_s = -np.inf
 
     def now_s(self) -> float:

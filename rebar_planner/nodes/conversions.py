@@ -30,12 +30,6 @@ def stamp_msg(time_s: float):
     return Time(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
 
 
-def ros_parameter_default(value: object) -> object:
-    """A dataclass default as a ROS parameter value: a tuple (e.g. a position) becomes a list of floats, so
-    that it is a DOUBLE_ARRAY whatever its literal; the parameter dataclasses turn the list back into a tuple."""
-    return [float(x) for x in value] if isinstance(value, tuple) else value
-
-
 def point_msg(p: np.ndarray) -> Point:
     return Point(x=float(p[0]), y=float(p[1]), z=float(p[2]))
 

@@ -23,6 +23,7 @@ from rebar_planner.bag import BagError, BagReader
 from rebar_planner.bag.playback import PlaybackTiming, parse_remaps
 from rebar_planner.bag.qos import offer_for_playback
 from rebar_planner.bag.ros_interop import message_class, to_rclpy
+from rebar_planner.nodes.parameters import NodeParameters
 from rebar_planner.nodes.spin import run_node
 
 _SLEEP_SLICE_S = 0.05  # longest single sleep, so that shutdown is noticed quickly
@@ -33,18 +34,23 @@ class PlayerNode(Node):
 
     def __init__(self) -> None:
         super().__init__("player")
-        self.declare_parameter("bag_path", "")
-        self.declare_parameter("rate", 1.0)
-        self.declare_parameter("loop", False)
-        self.declare_parameter("start_offset_s", 0.0)
-        self.declare_parameter("topics", Parameter.Type.STRING_ARRAY)  # empty: every topic of the bag
-        self.declare_parameter("remap", Parameter.Type.STRING_ARRAY)  # ["/from:=/to", ...]
-        self.declare_parameter("clock_publish_frequency_hz", 0.0)
-        self.declare_parameter("delay_s", 0.0)
-        self.declare_parameter("wait_for_subscribers_s", 0.0)
-        self.declare_parameter("publisher_depth", 10)
-        self.declare_parameter("exit_when_done", True)
-        p = {name: param.value for name, param in self.get_parameters_by_prefix("").items()}
+        declare = NodeParameters(self).declare_plain
+        p = {
+            "bag_path": declare("bag_path", "", "required: the bag directory (or one .mcap file)"),
+            "rate": declare("rate", 1.0, "playback speed factor", low=0.0),
+            "loop": declare("loop", False, "true: start again at the end"),
+            "start_offset_s": declare("start_offset_s", 0.0, "skipped from the bag's start, s", low=0.0),
+            "topics": declare("topics", Parameter.Type.STRING_ARRAY,
+                              "topics to replay (empty entries ignored); none: every topic of the bag"),
+            "remap": declare("remap", Parameter.Type.STRING_ARRAY, "topic remappings, /from:=/to"),
+            "clock_publish_frequency_hz": declare("clock_publish_frequency_hz", 0.0,
+                                                  "publish /clock with bag time at this rate, Hz (0: off)", low=0.0),
+            "delay_s": declare("delay_s", 0.0, "wait before the first message, s", low=0.0),
+            "wait_for_subscribers_s": declare("wait_for_subscribers_s", 0.0,
+                                              "wait at most this long until every topic has a subscriber, s", low=0.0),
+            "publisher_depth": declare("publisher_depth", 10, "history of volatile topics (latched keep 1)", low=1),
+            "exit_when_done": declare("exit_when_done", True, "false: stay up (latched topics stay available)"),
+        }
 
         if not p["bag_path"]:
             raise BagError("parameter bag_path is empty: which bag should be played?")

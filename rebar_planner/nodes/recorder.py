@@ -19,6 +19,7 @@ from rclpy.parameter import Parameter
 from rebar_planner.bag import BagError, BagWriter, TopicMetadata, WriterOptions
 from rebar_planner.bag.qos import request_for_offers
 from rebar_planner.bag.ros_interop import from_rclpy, message_class, to_rclpy
+from rebar_planner.nodes.parameters import NodeParameters
 from rebar_planner.nodes.spin import run_node
 
 # Every topic of the project (the README's node table).
@@ -39,19 +40,25 @@ class RecorderNode(Node):
 
     def __init__(self) -> None:
         super().__init__("recorder")
-        self.declare_parameter("bag_path", "")
-        self.declare_parameter("topics", PROJECT_TOPICS)
-        self.declare_parameter("all_topics", False)
-        self.declare_parameter("discovery_period_s", 0.1)  # s, rosbag2's topic polling interval
-        self.declare_parameter("flush_period_s", 1.0)  # s, most data a crash can lose
-        self.declare_parameter("subscription_depth", 100)
-        self.declare_parameter("compression", "zstd")
-        self.declare_parameter("chunk_size_bytes", WriterOptions.chunk_size_bytes)
-        self.declare_parameter("max_bagfile_size_bytes", 0)
-        self.declare_parameter("max_bagfile_duration_s", 0.0)
-        self.declare_parameter("custom_data", Parameter.Type.STRING_ARRAY)  # ["key=value", ...]
-
-        p = {name: param.value for name, param in self.get_parameters_by_prefix("").items()}
+        declare = NodeParameters(self).declare_plain
+        p = {
+            "bag_path": declare("bag_path", "", "bag directory; empty: ./rosbag2_YYYY_MM_DD-HH_MM_SS"),
+            "topics": declare("topics", PROJECT_TOPICS, "topics to record (those that appear later are picked up)"),
+            "all_topics": declare("all_topics", False, "true: record every topic that has a publisher"),
+            "discovery_period_s": declare("discovery_period_s", 0.1, "graph polling period for new topics, s",
+                                          low=0.0),
+            "flush_period_s": declare("flush_period_s", 1.0, "at most this much data is lost if killed, s", low=0.0),
+            "subscription_depth": declare("subscription_depth", 100, "history depth of each subscription", low=1),
+            "compression": declare("compression", "zstd", "chunk compression", choices=("zstd", "lz4", "none")),
+            "chunk_size_bytes": declare("chunk_size_bytes", WriterOptions.chunk_size_bytes, "MCAP chunk size, bytes",
+                                        low=1),
+            "max_bagfile_size_bytes": declare("max_bagfile_size_bytes", 0,
+                                              "split when a file reaches this size, bytes (0: never)", low=0),
+            "max_bagfile_duration_s": declare("max_bagfile_duration_s", 0.0,
+                                              "split when a file spans longer than this, s (0: never)", low=0.0),
+            "custom_data": declare("custom_data", Parameter.Type.STRING_ARRAY,
+                                   "key=value entries stored in the bag's metadata"),
+        }
         bag_path = Path(p["bag_path"] or default_bag_name())
         custom = dict(entry.partition("=")[::2] for entry in p["custom_data"] or [] if entry)
         options = WriterOptions(

@@ -25,7 +25,6 @@ without a fresh command.
 
 from __future__ import annotations
 
-import dataclasses
 import threading
 import time
 
@@ -43,8 +42,9 @@ from std_srvs.srv import SetBool, Trigger
 from rebar_planner.core.control.reference import bar_stance_footholds, stance_configuration
 from rebar_planner.core.robot import RobotModel
 from rebar_planner.core.sim import JointCommand, RebarSim, SensorReading, SimParameters
-from rebar_planner.nodes.conversions import MessageError, grid_from_msg, ros_parameter_default, stamp_msg
+from rebar_planner.nodes.conversions import MessageError, grid_from_msg, stamp_msg
 from rebar_planner.nodes.diagnostics import OK, WARN, DiagnosticsPublisher, diagnostic_status
+from rebar_planner.nodes.parameters import NodeParameters
 from rebar_planner.nodes.qos import LATCHED, RELIABLE, SENSOR
 from rebar_planner.nodes.spin import run_node
 
@@ -123,18 +123,18 @@ class SimNode(Node):
 
     def __init__(self) -> None:
         super().__init__("sim")
-        self.declare_parameter("robot_file", "")
-        self.declare_parameter("lockstep", True)
-        self.declare_parameter("real_time_factor", 1.0)
-        self.declare_parameter("reset_configuration", Parameter.Type.DOUBLE_ARRAY)  # unset: the grid start
-        defaults = SimParameters()
-        for f in dataclasses.fields(SimParameters):
-            self.declare_parameter(f.name, ros_parameter_default(getattr(defaults, f.name)))
-        self.params = SimParameters(**{f.name: self.get_parameter(f.name).value for f in dataclasses.fields(
-            SimParameters)})
-        robot_file = self.get_parameter("robot_file").value or None  # empty: the default robot
-        self.robot = RobotModel.from_yaml(robot_file)
-        self.lockstep = bool(self.get_parameter("lockstep").value)
+        declared = NodeParameters(self)
+        robot_file = declared.declare_plain("robot_file", "", "robot description file; empty: config/robot/go1.yaml")
+        self.lockstep = bool(declared.declare_plain(
+            "lockstep", True, "true: advance one control period per JointCommand (its step field); false: real time"))
+        rtf = float(declared.declare_plain("real_time_factor", 1.0, "real-time mode: sim time per wall time",
+                                           low=0.0))
+        declared.declare_plain(  # read at each reset: set by the execution before it resets the sim
+            "reset_configuration", Parameter.Type.DOUBLE_ARRAY,
+            "where ~/reset puts the robot: pinocchio q (base x y z, quaternion x y z w, joints); unset or empty: "
+            "the nominal stance at the grid's start", live=True)
+        self.params = declared.declare(SimParameters)
+        self.robot = RobotModel.from_yaml(robot_file or None)  # empty: the default robot
         self.sim: RebarSim | None = None
         self.muted = False
         self._lock = threading.Lock()  # the sim is stepped by the real-time thread and reset by callbacks
@@ -158,7 +158,6 @@ class SimNode(Node):
         if self.lockstep:
             self.create_timer(REPUBLISH_PERIOD_S, self._republish)
         else:
-            rtf = float(self.get_parameter("real_time_factor").value)
             if not rtf > 0.0:
                 raise ValueError(f"real_time_factor must be positive, got {rtf}")
             self._thread = threading.Thread(target=self._run_real_time, args=(self.params.control_period_s / rtf,),

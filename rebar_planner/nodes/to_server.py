@@ -14,7 +14,6 @@ from __future__ import annotations
 import math
 import threading
 import time
-from dataclasses import fields
 
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.executors import MultiThreadedExecutor
@@ -36,6 +35,7 @@ from rebar_planner.nodes.conversions import (
     point_msg,
     trajectory_to_msg,
 )
+from rebar_planner.nodes.parameters import NodeParameters
 from rebar_planner.nodes.qos import LATCHED, SERVICE_QUEUE_DEPTH, service_qos
 from rebar_planner.nodes.spin import run_node
 
@@ -45,17 +45,16 @@ class ToServerNode(Node):
 
     def __init__(self) -> None:
         super().__init__("to_server")
-        self.declare_parameter("service_name", "solve_transition")
-        self.declare_parameter("robot_file", "")
-        self.declare_parameter("service_queue_depth", SERVICE_QUEUE_DEPTH)  # requests (and answers) kept
-        for f in fields(TOParameters):
-            self.declare_parameter(f.name, getattr(TOParameters, f.name))
-        for f in fields(ProjectionParameters):
-            self.declare_parameter(f"projection.{f.name}", getattr(ProjectionParameters, f.name))
-        to_params = TOParameters(**{f.name: self.get_parameter(f.name).value for f in fields(TOParameters)})
-        projection = ProjectionParameters(**{f.name: self.get_parameter(f"projection.{f.name}").value
-                                             for f in fields(ProjectionParameters)})
-        robot_file = self.get_parameter("robot_file").value or None  # None: the shipped Go1
+        declared = NodeParameters(self)
+        service = declared.declare_plain("service_name", "solve_transition",
+                                         "SolveTransition service name (relative: remap or set per process)")
+        robot_file = declared.declare_plain("robot_file", "", "robot description file; empty: config/robot/go1.yaml")
+        queue_depth = declared.declare_plain("service_queue_depth", SERVICE_QUEUE_DEPTH,
+                                             "requests (and answers) kept; one is solved, the others answered BUSY",
+                                             low=1)
+        to_params = declared.declare(TOParameters)
+        projection = declared.declare(ProjectionParameters, "projection.")
+        robot_file = robot_file or None  # None: the shipped Go1
         started = time.perf_counter()
         self.solver = TransitionSolver(RobotModel.from_yaml(robot_file), to_params, projection)
         self.get_logger().info(f"TO problem ready in {time.perf_counter() - started:.1f} s "
@@ -64,9 +63,7 @@ class ToServerNode(Node):
         self._solving = threading.Lock()
         self.create_subscription(RebarGridMsg, "/rebar_grid", self._on_grid, LATCHED,
                                  callback_group=MutuallyExclusiveCallbackGroup())
-        service = self.get_parameter("service_name").value
-        self.create_service(SolveTransition, service, self._on_request,
-                            qos_profile=service_qos(self.get_parameter("service_queue_depth").value),
+        self.create_service(SolveTransition, service, self._on_request, qos_profile=service_qos(queue_depth),
                             callback_group=ReentrantCallbackGroup())
 
     def _on_grid(self, msg: RebarGridMsg) -> None:

@@ -19,6 +19,7 @@ from rebar_msgs_py.msg import RebarGrid as RebarGridMsg
 
 from rebar_planner.core.torso import TorsoPath, TorsoPlanner, TorsoPlannerParameters
 from rebar_planner.nodes.conversions import MessageError, grid_from_msg
+from rebar_planner.nodes.parameters import NodeParameters
 from rebar_planner.nodes.qos import LATCHED
 from rebar_planner.nodes.spin import run_node
 
@@ -28,25 +29,19 @@ class TorsoPlannerNode(Node):
 
     def __init__(self) -> None:
         super().__init__("torso_planner")
-        defaults = TorsoPlannerParameters()
-        for name in TorsoPlannerParameters.__dataclass_fields__:
-            self.declare_parameter(name, float(getattr(defaults, name)))
+        self._params = NodeParameters(self).declare(TorsoPlannerParameters)
         self.planner: TorsoPlanner | None = None
         self._fingerprint: str | None = None
         self._path_pub = self.create_publisher(Path, "/torso_path", LATCHED)
         self.create_subscription(RebarGridMsg, "/rebar_grid", self._on_grid, LATCHED)
         self.create_service(GetPlan, "plan_torso_path", self._on_plan)
 
-    def _planner_parameters(self) -> TorsoPlannerParameters:
-        values = {name: self.get_parameter(name).value for name in TorsoPlannerParameters.__dataclass_fields__}
-        return TorsoPlannerParameters.from_dict(values)
-
     def _on_grid(self, msg: RebarGridMsg) -> None:
         try:
             grid = grid_from_msg(msg)
             if grid.fingerprint() == self._fingerprint and self.planner is not None:
                 return
-            self.planner = TorsoPlanner(grid, self._planner_parameters())
+            self.planner = TorsoPlanner(grid, self._params)
             self._fingerprint = grid.fingerprint()
         except (MessageError, ValueError) as exc:
             self.get_logger().error(f"ignoring grid '{msg.name}': {exc}")

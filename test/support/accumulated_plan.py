@@ -37,7 +37,7 @@ def accumulated_plan(grid_name: str, seed: int, trials: int, to_changes: dict | 
     robot, grid = RobotModel.from_yaml(), load_grid(CONFIG / "grids" / f"{grid_name}.yaml")
     params = load_search_parameters()
     planner = GridPlanner(grid, robot, params, load_or_fit_reachability(robot, params.reachability))
-    experience = Experience.for_grid(grid, ExperienceParameters.from_yaml(CONFIG / "params" / "experience.yaml"),
+    experience = Experience.for_grid(grid, ExperienceParameters.from_yaml(CONFIG / "params" / "contact_planner.yaml"),
                                      robot.nominal_foot_offsets)
     to = TOParameters.from_yaml(CONFIG / "params" / "to_server.yaml")
     to = to.replace(**{k: type(getattr(to, k))(v) for k, v in (to_changes or {}).items()})

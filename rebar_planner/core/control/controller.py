@@ -35,6 +35,7 @@ from rebar_planner.core.control.reference import (
 from rebar_planner.core.control.slip import SlipDetector, SlipEvent, SlipLimits
 from rebar_planner.core.control.threads import limit_blas_threads
 from rebar_planner.core.control.wbc import WbcParameters, WbcSolution, WholeBodyController
+from rebar_planner.core.params_doc import param
 from rebar_planner.core.robot import RobotModel
 from rebar_planner.core.sim.simulator import JointCommand, SensorReading
 
@@ -55,38 +56,53 @@ class ControllerMode(enum.Enum):
     SAFE_STOP = "safe_stop"
 
 
+# The controller node's parameters besides ControllerParameters' fields (nodes/controller.py): its file's other keys.
+CONTROLLER_NODE_PARAMETERS = ("robot_file", "use_sim_time", "tf_period_s", "world_frame", "mpc", "wbc", "estimator")
+
+
 @dataclass(frozen=True)
 class ControllerParameters:
     """Rates, watchdog, fall limits and safe-stop gains."""
 
-    mpc_period_s: float = 0.01  # 100 Hz
-    wbc_period_s: float = 0.002  # 500 Hz
-    state_timeout_s: float = 0.02  # watchdog: older state triggers the safe stop
-    safe_stop_kp: float = 0.0  # N m/rad toward the last measured joints (0: damping only)
-    safe_stop_kd: float = 2.0  # N m s/rad
-    stand_up_s: float = 1.0
-    fallback_kp: float = 20.0  # N m/rad: joint PD to the reference while the WBC QP is infeasible
-    fallback_kd: float = 1.0  # N m s/rad
+    mpc_period_s: float = param(0.01, "MPC period, s (100 Hz)", low=0.0)
+    wbc_period_s: float = param(0.002, "WBC period and command step, s (500 Hz)", low=0.0)
+    state_timeout_s: float = param(0.02, "watchdog: a state older than this enters the safe stop, s", low=0.0)
+    safe_stop_kp: float = param(
+        0.0, "safe stop joint stiffness toward the last measured joints, N m/rad (0: damping only)", low=0.0, live=True)
+    safe_stop_kd: float = param(2.0, "safe stop joint damping, N m s/rad", low=0.0, live=True)
+    stand_up_s: float = param(1.0, "duration of the stand-up reference, s", low=0.0, live=True)
+    fallback_kp: float = param(20.0, "joint PD stiffness to the reference while the WBC QP is infeasible, N m/rad",
+                               low=0.0, live=True)
+    fallback_kd: float = param(1.0, "joint PD damping while the WBC QP is infeasible, N m s/rad", low=0.0, live=True)
     # The MPC's and WBC's friction cones (core/control/friction.py) widen to what the reference's own forces
     # use plus a headroom, up to this. 0.5 is the TO's own cone: no plan force is out of reach, and the sim's
     # foot-bar friction (0.6) keeps a margin for a contact normal tilted off a round bar's crest.
-    max_reference_friction: float = 0.5
-    reference_friction_headroom: float = 0.0  # added to the reference's use
+    max_reference_friction: float = param(
+        0.5, "MPC/WBC friction cones widen to the reference's use + headroom, up to this", low=0.0, live=True)
+    reference_friction_headroom: float = param(0.0, "friction added to the reference's own use", low=0.0, live=True)
     # Fall detection (core/control/fall.py) on the estimated base against the reference's, each tick while tracking:
     # beyond any of these the robot has fallen and the controller stops (inf switches one off). Tracked case1 plans
     # (test/data/plans) stay within 4 mm below, 0.04 rad and 39 mm of their reference (rigid feet: 11 mm, 0.05 rad,
     # 106 mm, upright); a standing robot shoved sideways for 0.1 s recovers from 135 N (0.125 m off) and falls
     # from 140 N, its base 0.15 m off about 0.3 s before it sinks 0.08 m.
-    fall_height_drop_m: float = 0.08  # base below the reference's base height
-    fall_tilt_rad: float = 0.6  # base z-axis from the reference's (plans tilt the base at most 0.25 rad)
-    fall_position_error_m: float = 0.15  # base from the reference's base position
+    fall_height_drop_m: float = param(0.08, "fall: base this far below the reference's base height, m (.inf: off)",
+                                      low=0.0, live=True)
+    # plans tilt the base at most 0.25 rad
+    fall_tilt_rad: float = param(0.6, "fall: base z-axis this far from the reference's, rad (.inf: off)",
+                                 low=0.0, live=True)
+    fall_position_error_m: float = param(0.15, "fall: base this far from the reference's base position, m (.inf: off)",
+                                         low=0.0, live=True)
     # Slip detection (core/control/slip.py) while tracking: a settled stance foot this far from where its stance
     # began has slipped (inf: off); the controller then goes to its safe stance, each swinging foot put down in
     # safe_stance_swing_s over a bump of safe_stance_swing_height_m.
-    slip_distance_m: float = 0.015
-    slip_settle_s: float = 0.05
-    safe_stance_swing_s: float = 0.3
-    safe_stance_swing_height_m: float = 0.02
+    slip_distance_m: float = param(0.015, "slip: a settled stance foot this far from where it stood, m (.inf: off)",
+                                   low=0.0, live=True)
+    slip_settle_s: float = param(0.05, "stance time before a foot's position is taken as where it stands, s",
+                                 low=0.0, live=True)
+    safe_stance_swing_s: float = param(0.3, "after a slip, each swinging foot is put down within this, s",
+                                       low=0.0, live=True)
+    safe_stance_swing_height_m: float = param(0.02, "after a slip, swing bump height of the feet put down, m",
+                                              low=0.0, live=True)
 
     def __post_init__(self) -> None:
         """Refuse fall and slip limits that are not positive (inf switches one off)."""
@@ -147,6 +163,26 @@ class LocomotionController:
         self._last_mpc_s = -np.inf
         self._mpc: MpcSolution | None = None
         self._last_good_effort = np.zeros(robot.nj)
+
+    def retune(self, params: ControllerParameters | None = None, mpc_params: MpcParameters | None = None,
+               wbc_params: WbcParameters | None = None) -> None:
+        """Use new gains, weights and limits from the next tick on (a live parameter change): the MPC and WBC
+        are rebuilt with them, keeping the friction cones the current reference widened them to."""
+        if params is not None:
+            if params.wbc_period_s != self.p.wbc_period_s:
+                raise ValueError("wbc_period_s cannot change while the controller runs")
+            self.p = params
+            self._fall_limits = params.fall_limits
+            self.slip.limits = params.slip_limits
+        if wbc_params is not None:
+            friction = self.wbc.friction
+            self.wbc = WholeBodyController(self.robot, wbc_params)
+            self.wbc.set_friction(max(friction, wbc_params.friction))
+        if mpc_params is not None:
+            friction = self.mpc.friction
+            self.mpc = CentroidalMpc(self.mpc.mass_kg, self.mpc.inertia_body, mpc_params)
+            self.mpc.set_friction(max(friction, mpc_params.friction))
+            self._mpc = None  # re-solve at the next tick with the new weights
 
     # ------------------------------------------------------------------ inputs
     def update_state(self, reading: SensorReading, now_s: float | None = None) -> None:

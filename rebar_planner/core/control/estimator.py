@@ -15,6 +15,7 @@ import numpy as np
 import pinocchio as pin
 
 from rebar_planner.core.control.foot_kinematics import foot_kinematics, stance_base_velocities
+from rebar_planner.core.params_doc import param
 from rebar_planner.core.robot import RobotModel
 from rebar_planner.core.sim.simulator import SensorReading
 
@@ -28,34 +29,42 @@ class EstimatorParameters:
 
     # True: this complementary filter on the motion-capture pose (the paper's robot); False: the kinematic-inertial
     # Kalman filter of core/control/ekf.py, which reads the motion-capture pose only for its start.
-    use_motion_capture: bool = True
-    mocap_orientation_gain: float = 0.05
-    mocap_position_gain: float = 0.2
-    kinematic_velocity_gain: float = 0.3
-    mocap_velocity_gain: float = 0.05
-    max_dt_s: float = 0.05  # a longer gap resets the filter (to the motion-capture state; the EKF to its own)
-    rolling_contact: bool = False  # as in the WBC: which foot point stands still
+    use_motion_capture: bool = param(
+        True, "true: complementary filter on motion capture; false: the kinematic-inertial EKF")
+    mocap_orientation_gain: float = param(0.05, "blend gain of the motion-capture orientation, per update",
+                                          low=0.0, high=1.0)
+    mocap_position_gain: float = param(0.2, "blend gain of the motion-capture position, per update", low=0.0, high=1.0)
+    kinematic_velocity_gain: float = param(0.3, "blend gain of the leg-kinematics velocity, per update",
+                                           low=0.0, high=1.0)
+    mocap_velocity_gain: float = param(0.05, "blend gain of the motion-capture velocity, per update", low=0.0, high=1.0)
+    # a longer gap resets the filter (to the motion-capture state; the EKF to its own)
+    max_dt_s: float = param(0.05, "a longer gap between readings resets the filter, s", low=0.0)
+    rolling_contact: bool = param(False, "as the WBC's: which foot point stands still")
     # Kinematic-inertial filter: sensor standard deviations per reading, the realistic profile's datasheet
     # levels (config/profiles/realistic/sim.yaml noise_*), and how far the feet move.
-    ekf_accelerometer_noise_m_s2: float = 0.1  # noise_accelerometer_m_s2
-    ekf_orientation_noise_rad: float = 0.005  # noise_orientation_rad: tilts gravity and the leg offsets
-    ekf_gyro_noise_rad_s: float = 0.01  # noise_gyro_rad_s
-    ekf_joint_position_noise_rad: float = 0.001  # noise_joint_position_rad
-    ekf_joint_velocity_noise_rad_s: float = 0.05  # noise_joint_velocity_rad_s
+    ekf_accelerometer_noise_m_s2: float = param(0.1, "EKF accelerometer noise std, m/s^2", low=0.0)
+    # noise_orientation_rad: tilts gravity and the leg offsets
+    ekf_orientation_noise_rad: float = param(0.005, "EKF orientation noise std, rad", low=0.0)
+    ekf_gyro_noise_rad_s: float = param(0.01, "EKF gyro noise std, rad/s", low=0.0)
+    ekf_joint_position_noise_rad: float = param(0.001, "EKF joint position noise std, rad", low=0.0)
+    ekf_joint_velocity_noise_rad_s: float = param(0.05, "EKF joint velocity noise std, rad/s", low=0.0)
     # A standing foot's still point creeps (a random walk: the soft contact under load); its larger moves (rolling
     # off, sliding, bouncing) are the slip gates' below.
-    ekf_stance_foot_drift_m_sqrt_s: float = 0.002
+    ekf_stance_foot_drift_m_sqrt_s: float = param(0.002, "EKF random walk of a standing foot, m/sqrt(s)", low=0.0)
     # The stance velocity's model error: on the realistic profile's case1 plans the still points of planned stance
     # feet move at 30-45 mm/s (std per axis) even without sensor noise.
-    ekf_stance_foot_speed_m_s: float = 0.05
-    ekf_swing_foot_drift_m_sqrt_s: float = 10.0  # a swinging foot moves freely: its state follows the kinematics
+    ekf_stance_foot_speed_m_s: float = param(0.05, "EKF model error of a standing foot's velocity, m/s", low=0.0)
+    # a swinging foot moves freely: its state follows the kinematics
+    ekf_swing_foot_drift_m_sqrt_s: float = param(10.0, "EKF random walk of a swinging foot, m/sqrt(s)", low=0.0)
     # A standing foot whose kinematic base velocity, or whose offset from the base, is this far (squared Mahalanobis
     # distance, 3 degrees of freedom: 16.3 rejects 0.1 % of good readings) from the prediction slips: it is
     # re-anchored, not believed.
-    ekf_slip_velocity_chi2: float = 16.3
-    ekf_slip_offset_chi2: float = 16.3
-    ekf_initial_position_noise_m: float = 0.001  # the start pose's uncertainty (noise_mocap_position_m)
-    ekf_initial_velocity_noise_m_s: float = 0.05  # the start: at rest within this
+    ekf_slip_velocity_chi2: float = param(16.3, "EKF slip gate on a standing foot's kinematic velocity (chi^2, 3 dof)",
+                                          low=0.0)
+    ekf_slip_offset_chi2: float = param(16.3, "EKF slip gate on a standing foot's offset (chi^2, 3 dof)", low=0.0)
+    # the start pose's uncertainty (noise_mocap_position_m)
+    ekf_initial_position_noise_m: float = param(0.001, "EKF start position std, m", low=0.0)
+    ekf_initial_velocity_noise_m_s: float = param(0.05, "EKF start velocity std, m/s", low=0.0)
 
 
 def _quat_matrix(xyzw: np.ndarray) -> np.ndarray:

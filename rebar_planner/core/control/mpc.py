@@ -18,6 +18,7 @@ import proxsuite
 from rebar_planner.core.control.friction import friction_bounds, friction_polygon
 from rebar_planner.core.control.qp import cold_solve
 from rebar_planner.core.control.reference import GRAVITY_M_S2, Reference
+from rebar_planner.core.params_doc import param
 
 NX = 13  # rpy, com, omega, com velocity, gravity
 NF = 12  # four feet x 3 force components
@@ -27,19 +28,26 @@ NF = 12  # four feet x 3 force components
 class MpcParameters:
     """Horizon, weights and contact limits of the centroidal MPC."""
 
-    horizon_steps: int = 10
-    step_dt_s: float = 0.02
-    friction: float = 0.4  # cone, as the WBC's: a margin below the foot-bar friction (0.6); widened per reference
-    friction_sides: int = 4  # of the polygon inscribed in the cone: 4 is the TO's own pyramid
-    min_normal_force_n: float = 1.0
-    max_normal_force_n: float = 150.0
-    weight_orientation: tuple[float, float, float] = (50.0, 50.0, 20.0)
-    weight_position: tuple[float, float, float] = (200.0, 200.0, 300.0)
-    weight_angular_velocity: tuple[float, float, float] = (1.0, 1.0, 1.0)
-    weight_velocity: tuple[float, float, float] = (10.0, 10.0, 10.0)
-    weight_force: float = 1e-4  # on the deviation from the reference forces
-    max_iterations: int = 100
-    eps_abs: float = 1e-6
+    horizon_steps: int = param(10, "MPC horizon, steps", low=1)
+    step_dt_s: float = param(0.02, "MPC step length, s", low=0.0)
+    # cone, as the WBC's: a margin below the foot-bar friction (0.6); widened per reference
+    friction: float = param(0.4, "MPC friction cone coefficient (widened per reference)", low=0.0)
+    # 4 is the TO's own pyramid
+    friction_sides: int = param(4, "sides of the friction polygon inscribed in the cone", low=3)
+    min_normal_force_n: float = param(1.0, "least normal force of a stance foot, N", low=0.0, live=True)
+    max_normal_force_n: float = param(150.0, "largest normal force of a stance foot, N", low=0.0, live=True)
+    weight_orientation: tuple[float, float, float] = param((50.0, 50.0, 20.0), "MPC state weight on roll, pitch, yaw",
+                                                           live=True)
+    weight_position: tuple[float, float, float] = param(
+        (200.0, 200.0, 300.0), "MPC state weight on the CoM position x, y, z", live=True)
+    weight_angular_velocity: tuple[float, float, float] = param(
+        (1.0, 1.0, 1.0), "MPC state weight on the angular velocity", live=True)
+    weight_velocity: tuple[float, float, float] = param((10.0, 10.0, 10.0), "MPC state weight on the CoM velocity",
+                                                        live=True)
+    weight_force: float = param(1e-4, "MPC weight on the deviation from the reference forces, per N^2",
+                                low=0.0, live=True)
+    max_iterations: int = param(100, "proxsuite iterations of the MPC QP", low=1, live=True)
+    eps_abs: float = param(1e-6, "proxsuite absolute tolerance of the MPC QP", low=0.0, live=True)
 
     def __post_init__(self) -> None:
         if self.horizon_steps < 1 or self.step_dt_s <= 0.0:

@@ -36,6 +36,7 @@ from rebar_planner.core.control.friction import friction_bounds, friction_polygo
 from rebar_planner.core.control.hqp import SOLVED, HierarchicalQp, Hierarchy, HqpSettings
 from rebar_planner.core.control.qp import cold_solve
 from rebar_planner.core.control.reference import ReferenceSample
+from rebar_planner.core.params_doc import param
 from rebar_planner.core.robot import RobotModel
 from rebar_planner.core.sim.simulator import JointCommand
 
@@ -62,58 +63,72 @@ class ModelTerms:
 class WbcParameters:
     """Gains, task weights and limits of the whole-body QP."""
 
-    control_period_s: float = 0.002
+    control_period_s: float = param(0.002, "WBC period, s (the controller's wbc_period_s)", low=0.0)
     # Cone of the inscribed friction polygon, below the foot-bar friction of the sim (0.6): a foot sphere rolls
     # across a thin bar as its calf turns, and the contact normal tilts with it (by ~13 degrees 6 mm off the
     # axis), so the vertical cone needs a margin. A TO plan uses up to its own mu (0.5): the controller widens
     # this per reference (ControllerParameters.max_reference_friction; set_friction).
-    friction: float = 0.4
-    friction_sides: int = 8  # of the polygon inscribed in the cone (at 4, the TO's pyramid, plans fell)
-    min_normal_force_n: float = 0.0
-    max_normal_force_n: float = 200.0
-    kp_base_position: float = 400.0  # 1/s^2
-    kd_base_position: float = 40.0  # 1/s
-    kp_base_orientation: float = 400.0
-    kd_base_orientation: float = 40.0
+    friction: float = param(0.4, "WBC friction cone coefficient (widened per reference)", low=0.0)
+    # at 4, the TO's pyramid, plans fell
+    friction_sides: int = param(8, "sides of the friction polygon inscribed in the cone", low=3)
+    min_normal_force_n: float = param(0.0, "least normal force of a stance foot, N", low=0.0, live=True)
+    max_normal_force_n: float = param(200.0, "largest normal force of a stance foot, N", low=0.0, live=True)
+    kp_base_position: float = param(400.0, "base position task stiffness, 1/s^2", low=0.0, live=True)
+    kd_base_position: float = param(40.0, "base position task damping, 1/s", low=0.0, live=True)
+    kp_base_orientation: float = param(400.0, "base orientation task stiffness, 1/s^2", low=0.0, live=True)
+    kd_base_orientation: float = param(40.0, "base orientation task damping, 1/s", low=0.0, live=True)
     # Stiff: on bars a swing foot that sags a few mm behind its arc hits the landing bar's flank (at 900 it sagged
     # 6-9 mm in a fast descent), and a stance foot that floats or creeps must go back onto its foothold at once.
-    kp_swing: float = 2500.0
-    kd_swing: float = 100.0
-    kp_stance: float = 900.0  # 1/s^2: a stance foot that creeps is pulled back to its foothold
-    kd_stance: float = 60.0
-    stance_pull_limit_m: float = 0.01  # the pull acts on at most this much error: a misplaced foot is not dragged
-    kp_posture: float = 100.0
-    kd_posture: float = 20.0
-    weight_swing: float = 100.0
-    weight_base: float = 1.0
-    weight_force: float = 1e-3  # per N^2, against the MPC forces
-    weight_posture: float = 1e-3
-    weight_regularisation: float = 1e-6
+    kp_swing: float = param(2500.0, "swing foot task stiffness, 1/s^2", low=0.0, live=True)
+    kd_swing: float = param(100.0, "swing foot task damping, 1/s", low=0.0, live=True)
+    # 1/s^2: a stance foot that creeps is pulled back to its foothold
+    kp_stance: float = param(900.0, "stance foot pull-back stiffness, 1/s^2", low=0.0, live=True)
+    kd_stance: float = param(60.0, "stance foot damping, 1/s", low=0.0, live=True)
+    stance_pull_limit_m: float = param(0.01, "the stance pull acts on at most this much foot error, m",
+                                       low=0.0, live=True)
+    kp_posture: float = param(100.0, "joint posture task stiffness, 1/s^2", low=0.0, live=True)
+    kd_posture: float = param(20.0, "joint posture task damping, 1/s", low=0.0, live=True)
+    weight_swing: float = param(100.0, "weight of the swing foot task", low=0.0, live=True)
+    weight_base: float = param(1.0, "weight of the base task", low=0.0, live=True)
+    weight_force: float = param(1e-3, "weight on the deviation from the MPC forces, per N^2", low=0.0, live=True)
+    weight_posture: float = param(1e-3, "weight of the posture task", low=0.0, live=True)
+    weight_regularisation: float = param(1e-6, "regularisation weight of every QP variable", low=0.0, live=True)
     # weighted: per (m/s^2)^2 on the stance feet's acceleration rows: a slack there keeps the QP feasible when torque
     # limits and friction cannot hold every foot still (as hard rows it went infeasible for 10-25 % of a plan).
-    weight_contact_slack: float = 1e4
-    joint_kp_stance: float = 0.0  # N m/rad, PD around the integrated WBC targets
-    joint_kd_stance: float = 1.0  # N m s/rad
-    joint_kp_swing: float = 10.0
-    joint_kd_swing: float = 1.0
-    base_frame: str = "base"
-    rolling_contact: bool = False  # True: the foot sphere rolls (contact point still); False: its centre stays
+    weight_contact_slack: float = param(
+        1e4, "weighted hierarchy: weight of the stance feet's acceleration slack, per (m/s^2)^2", low=0.0, live=True)
+    joint_kp_stance: float = param(0.0, "stance leg joint PD stiffness around the WBC targets, N m/rad",
+                                   low=0.0, live=True)
+    joint_kd_stance: float = param(1.0, "stance leg joint PD damping, N m s/rad", low=0.0, live=True)
+    joint_kp_swing: float = param(10.0, "swing leg joint PD stiffness around the WBC targets, N m/rad",
+                                  low=0.0, live=True)
+    joint_kd_swing: float = param(1.0, "swing leg joint PD damping, N m s/rad", low=0.0, live=True)
+    base_frame: str = param("base", "robot model frame of the base task")
+    rolling_contact: bool = param(False, "true: the foot sphere rolls (contact point still); false: its centre stays")
     # Fraction of the model's Coulomb joint friction (URDF <dynamics friction>, N m) added to the torque in
     # the direction of the commanded joint velocity, smoothed over friction_velocity_scale_rad_s.
-    joint_friction_compensation: float = 1.0
-    friction_velocity_scale_rad_s: float = 0.05
-    max_iterations: int = 200  # weighted: proxsuite's
-    eps_abs: float = 1e-6
+    joint_friction_compensation: float = param(
+        1.0, "fraction of the model's Coulomb joint friction added to the torque", low=0.0, live=True)
+    friction_velocity_scale_rad_s: float = param(
+        0.05, "joint velocity over which the friction compensation is smoothed, rad/s", low=0.0, live=True)
+    max_iterations: int = param(200, "weighted hierarchy: proxsuite iterations", low=1, live=True)
+    eps_abs: float = param(1e-6, "proxsuite absolute tolerance", low=0.0, live=True)
     # "strict": the levels as a strict hierarchy (core/control/hqp.py), each optimal over the optimal set of those
     # above; "weighted": one QP, level 1 as constraints with a slack weighted weight_contact_slack, levels 2-3 summed.
-    hierarchy: str = "strict"
-    rank_tolerance: float = 1e-9  # strict: a singular value below this times the largest spans a null direction
-    level_max_iterations: int = 30  # strict: proxsuite's per level QP (core/control/hqp.py HqpSettings)
-    primal_infeasibility_eps: float = 1e-8  # strict: proxsuite's (at its 1e-4, feasible level QPs were refused)
+    hierarchy: str = param("strict", "strict: the levels as a strict hierarchy; weighted: one weighted QP",
+                           choices=("strict", "weighted"))
+    rank_tolerance: float = param(1e-9, "strict: relative singular value below which a direction is null",
+                                  low=0.0, live=True)
+    # strict: proxsuite's per level QP (core/control/hqp.py HqpSettings)
+    level_max_iterations: int = param(30, "strict: proxsuite iterations per level QP", low=1, live=True)
+    # strict: proxsuite's (at its 1e-4, feasible level QPs were refused)
+    primal_infeasibility_eps: float = param(1e-8, "strict: proxsuite's primal infeasibility tolerance of the level QPs",
+                                            low=0.0, live=True)
     # strict: level 1 holds every stance foot still when it can; when it cannot (torque limits, friction), the least
     # violation is taken up to this, beyond it the tick is infeasible (CONTACTS_INFEASIBLE: the controller holds the
     # reference joints). In case1 plans the slack stayed below 1e-6.
-    max_contact_slack_m_s2: float = 10.0
+    max_contact_slack_m_s2: float = param(
+        10.0, "strict: a larger least slack of the stance feet is an infeasible tick, m/s^2", low=0.0, live=True)
 
     def __post_init__(self) -> None:
         """Refuse an unknown hierarchy."""

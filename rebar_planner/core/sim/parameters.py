@@ -2,74 +2,64 @@
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import TypeVar
 
-import yaml
+from rebar_planner.core.params_doc import param
+from rebar_planner.core.params_file import load_parameters
 
 T = TypeVar("T")
 _MULTIPLE_TOLERANCE = 1e-9  # how far a ratio of durations may be from an integer and still count as a multiple
-
-
-def dataclass_from_ros_yaml(cls: type[T], path: str | Path, node_name: str = "/**") -> T:
-    """Build the parameters dataclass ``cls`` from a ``<node>: ros__parameters:`` YAML file.
-
-    Keys that are not fields of ``cls`` (node-only parameters) are ignored; a missing file is an error.
-    """
-    data = yaml.safe_load(Path(path).read_text()) or {}
-    section: dict[str, Any] = {}
-    for key, value in data.items():
-        if key in (node_name, "/**") and isinstance(value, dict):
-            section.update(value.get("ros__parameters", {}))
-    names = {f.name for f in dataclasses.fields(cls)}
-    return cls(**{k: v for k, v in section.items() if k in names})
+SIM_NODE_PARAMETERS = ("robot_file", "lockstep", "real_time_factor", "reset_configuration", "use_sim_time")
 
 
 @dataclass(frozen=True)
 class SimParameters:
     """MuJoCo world and sensor settings (DESIGN section 2, tracking experiment)."""
 
-    timestep_s: float = 0.001  # physics step
-    control_period_s: float = 0.002  # one WBC tick (500 Hz): lockstep advances by this much
-    friction: float = 0.6  # foot-bar Coulomb friction coefficient mu
-    torsional_friction_m: float = 0.005  # MuJoCo torsional friction length (rubber foot patch)
-    rolling_friction_m: float = 0.02  # rolling resistance length (m), used only with foot_condim 6
-    foot_condim: int = 6  # MuJoCo contact dimensionality of the foot spheres: 3 sliding, 4 + torsional, 6 + rolling
+    timestep_s: float = param(0.001, "MuJoCo physics step, s", low=0.0)
+    control_period_s: float = param(0.002, "one WBC tick: lockstep advances by this much, s", low=0.0)
+    friction: float = param(0.6, "foot-bar Coulomb friction coefficient", low=0.0)
+    torsional_friction_m: float = param(0.005, "MuJoCo torsional friction length, m", low=0.0)
+    rolling_friction_m: float = param(0.02, "rolling resistance length (foot_condim 6 only), m", low=0.0)
+    foot_condim: int = param(6, "MuJoCo contact dimensionality of the feet: 1, 3, 4 or 6", low=1, high=6)
     # How a foot sphere hangs on its calf: "ball" (a damped ball joint at its centre, so with rolling friction the
     # contact holds while the calf turns) or "fixed" (the URDF's rigid sphere: it rolls with the calf, its centre
     # moving by radius x rotation, 7-18 mm across a cross bar over one stance of a case1 plan).
-    foot_joint: str = "ball"
-    foot_joint_damping_n_m_s_rad: float = 0.01
-    foot_joint_armature_kg_m2: float = 1e-5  # keeps the light sphere's own rotation numerically stable
-    contact_time_constant_s: float = 0.004  # MuJoCo solref time constant: stiffer than the 0.02 s default
+    foot_joint: str = param("ball", "ball: a damped ball joint at the foot centre; fixed: the URDF's rigid sphere",
+                            choices=("ball", "fixed"))
+    foot_joint_damping_n_m_s_rad: float = param(0.01, "damping of the foot ball joint, N m s/rad", low=0.0)
+    # keeps the light sphere's own rotation numerically stable
+    foot_joint_armature_kg_m2: float = param(1e-5, "armature of the foot ball joint, kg m^2", low=0.0)
+    contact_time_constant_s: float = param(0.004, "MuJoCo solref time constant of the foot contacts, s", low=0.0)
     # MuJoCo solimp of the foot contacts: impedance from contact_dmin to contact_dmax over contact_width_m of
     # penetration. Near 1 the contact is hard: a loaded foot sinks less into a thin bar.
-    contact_dmin: float = 0.9
-    contact_dmax: float = 0.95
-    contact_width_m: float = 0.001
-    impratio: float = 10.0  # elliptic-cone friction-to-normal impedance ratio: little creep in stance
-    noslip_iterations: int = 2
-    floor_gap_m: float = 0.0  # floor top at the bottom of the lower bar layer minus this gap
-    seed: int = 0
-    noise_joint_position_rad: float = 0.0
-    noise_joint_velocity_rad_s: float = 0.0
-    noise_gyro_rad_s: float = 0.0
-    noise_accelerometer_m_s2: float = 0.0
-    noise_orientation_rad: float = 0.0
-    noise_mocap_position_m: float = 0.0
-    noise_mocap_orientation_rad: float = 0.0
+    contact_dmin: float = param(0.9, "MuJoCo solimp dmin of the foot contacts", low=0.0, high=1.0)
+    contact_dmax: float = param(0.95, "MuJoCo solimp dmax of the foot contacts", low=0.0, high=1.0)
+    contact_width_m: float = param(0.001, "MuJoCo solimp width of the foot contacts, m", low=0.0)
+    impratio: float = param(10.0, "MuJoCo elliptic-cone friction-to-normal impedance ratio", low=0.0)
+    noslip_iterations: int = param(2, "MuJoCo no-slip solver iterations", low=0)
+    floor_gap_m: float = param(0.0, "floor top this far below the lower bar layer's bottom, m")
+    seed: int = param(0, "sensor noise seed", low=0)
+    noise_joint_position_rad: float = param(0.0, "joint position noise std, rad", low=0.0)
+    noise_joint_velocity_rad_s: float = param(0.0, "joint velocity noise std, rad/s", low=0.0)
+    noise_gyro_rad_s: float = param(0.0, "gyro noise std, rad/s", low=0.0)
+    noise_accelerometer_m_s2: float = param(0.0, "accelerometer noise std, m/s^2", low=0.0)
+    noise_orientation_rad: float = param(0.0, "IMU orientation noise std, rad", low=0.0)
+    noise_mocap_position_m: float = param(0.0, "motion-capture position noise std, m", low=0.0)
+    noise_mocap_orientation_rad: float = param(0.0, "motion-capture orientation noise std, rad", low=0.0)
     # Command + state transport delay as one round-trip figure: a joint command takes effect this much sim time
     # after it was set. A multiple of timestep_s; 0: at the next physics step.
-    latency_s: float = 0.0
+    latency_s: float = param(0.0, "command + state transport delay (a multiple of timestep_s), s", low=0.0)
     # Model mismatch: the MuJoCo trunk's mass and inertia scaled, and a point payload rigidly attached to the trunk
     # at payload_position_m (trunk frame). The controller keeps the URDF's model, so the sim's robot differs from it.
-    base_mass_scale: float = 1.0
-    base_inertia_scale: float = 1.0
-    payload_kg: float = 0.0
-    payload_position_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    base_mass_scale: float = param(1.0, "model mismatch: the trunk's mass times this", low=0.0)
+    base_inertia_scale: float = param(1.0, "model mismatch: the trunk's rotational inertia times this", low=0.0)
+    payload_kg: float = param(0.0, "point mass welded to the trunk, unknown to the controller, kg", low=0.0)
+    payload_position_m: tuple[float, float, float] = param(
+        (0.0, 0.0, 0.0), "payload position in the trunk frame, m (x, y, z)")
 
     def __post_init__(self) -> None:
         """Refuse settings MuJoCo or the joint driver cannot honour; lists (YAML, ROS) become tuples."""
@@ -126,4 +116,5 @@ class SimParameters:
 
     @classmethod
     def from_yaml(cls, path: str | Path) -> SimParameters:
-        return dataclass_from_ros_yaml(cls, path)
+        """Read the sim node's parameter file (config/params/sim.yaml); its node-only keys are skipped."""
+        return load_parameters(cls, path, ignore=SIM_NODE_PARAMETERS)

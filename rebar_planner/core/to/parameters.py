@@ -11,71 +11,80 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
-import yaml
+from rebar_planner.core.params_doc import param
+from rebar_planner.core.params_file import load_parameters, parameters_from_mapping
 
 SOLVERS = ("sqp", "ipopt", "fatrop")
+TO_NODE_PARAMETERS = ("service_name", "robot_file", "service_queue_depth", "projection", "use_sim_time")
 
 
 @dataclass(frozen=True)
 class TOParameters:
     """Horizon, model, cost weights of eq. 9, solver choice and acceptance thresholds."""
 
-    horizon_s: float = 0.5  # T
-    knots: int = 50  # N
+    horizon_s: float = param(0.5, "transition duration T, s", low=0.0)
+    knots: int = param(50, "knots N of the transition", low=2)
     # The first support_knots of a transition keep the swing foot down and bearing weight before it lifts off:
     # with three-foot modes alone the CoM must stand on the diagonal between two feet at every diagonal switch
     # of a crawl, with the third foot unloaded, and tracking controllers tip there. 0: lift off at once.
-    support_knots: int = 15
+    support_knots: int = param(15, "first knots with the swing foot still down and bearing weight", low=0)
     # The last approach_knots of the flight come straight down onto the landing point (x, y held): a touch-down
     # a few ms early or late then still lands where planned.
-    approach_knots: int = 5
+    approach_knots: int = param(5, "last knots of the flight straight down onto the landing point", low=0)
     # Each stance foot carries at least this normal force (N): keeps the centre of pressure off the support
     # polygon's edges, where the plans tipped as soon as tracking drifted. 0: the friction cone's f_z >= 0 only.
-    min_stance_force_n: float = 10.0
-    diagonal_margin_m: float = 0.02  # at a diagonal switch x_des ends this far inside the stance from the diagonal
+    min_stance_force_n: float = param(10.0, "least normal force of every stance foot, N", low=0.0)
+    diagonal_margin_m: float = param(0.02, "at a diagonal switch x_des stops this far inside the stance, m", low=0.0)
     # Base roll and pitch stay within this (rad) at every knot: without it ipopt could return a "success"
     # rolled by 0.5 rad with the momentum still high, and the next transition failed from there.
-    max_base_tilt_rad: float = 0.25
-    max_iterations: int = 250  # in all, over every attempt and clearance round
-    attempts: int = 3  # sampled target configurations tried before giving up
-    attempt_iterations: int = 60  # iteration budget of each attempt but the last
-    friction_coefficient: float = 0.4  # mu; the pyramid is inscribed in the cone (the controller plans with 0.4)
-    gravity_mps2: float = 9.81
-    swing_apex_height_m: float = 0.08  # spline apex above the higher of lift-off and landing
-    warm_start_cache: int = 256  # solutions kept (per solver) to warm-start the same edge again; 0: none
-    warm_start_coparameter_digits: int = 4  # coparameters rounded to this many digits to name an edge
-    balance_com: bool = True  # x_des keeps the CoM over the stance triangles (core/balance.py)
-    clearance_slots: int = 4  # supporting half-spaces per knot for the swing foot
-    clearance_activation_m: float = 0.15  # objects farther than this from the swing foot are skipped
-    clearance_rounds: int = 2  # re-linearisations of the clearance constraints
-    landing_clearance_m: float = 0.003  # touch-down keeps this gap to other bars and obstacles (next lift-off)
+    max_base_tilt_rad: float = param(0.25, "base roll and pitch bound at every knot, rad", low=0.0, high=1.5)
+    max_iterations: int = param(250, "solver iterations in all, over every attempt and clearance round", low=1)
+    attempts: int = param(3, "sampled target configurations tried before giving up", low=1)
+    attempt_iterations: int = param(60, "iteration budget of each attempt but the last", low=1)
+    # mu; the pyramid is inscribed in the cone (the controller plans with 0.4)
+    friction_coefficient: float = param(0.4, "friction coefficient mu of the contact pyramid", low=0.0)
+    gravity_mps2: float = param(9.81, "gravity, m/s^2", low=0.0)
+    swing_apex_height_m: float = param(0.08, "swing spline apex above the higher of lift-off and landing, m", low=0.0)
+    warm_start_cache: int = param(256, "solutions kept per solver to warm-start the same edge (0: none)", low=0)
+    # coparameters rounded to this many digits to name an edge
+    warm_start_coparameter_digits: int = param(4, "coparameter digits that name an edge in the warm-start cache", low=0)
+    balance_com: bool = param(True, "x_des keeps the CoM over the stance triangles")
+    clearance_slots: int = param(4, "supporting half-spaces per knot for the swing foot", low=1)
+    clearance_activation_m: float = param(0.15, "objects farther than this from the swing foot are skipped, m", low=0.0)
+    clearance_rounds: int = param(2, "re-linearisations of the clearance constraints", low=0)
+    landing_clearance_m: float = param(0.003, "touch-down gap to other bars and obstacles, m", low=0.0)
     # Between its first and last swing_clearance_knots knots the swing foot keeps this gap to every bar and
     # obstacle, its landing bar included: at 0 the plans grazed the landing bar's flank, and a few mm of
     # tracking error hit it.
-    swing_clearance_m: float = 0.005
-    swing_clearance_knots: int = 3
+    swing_clearance_m: float = param(0.005, "swing gap to every bar and obstacle, m", low=0.0)
+    swing_clearance_knots: int = param(3, "knots after lift-off and before touch-down without the swing gap", low=1)
     # A rigid ball foot rolls with its calf: turning about the axis of the bar under it moves the sphere's centre
     # across that bar by foot radius x angle (a 12.7 mm bar walks off under 6 mm). Within a transition each foot
     # that stands (stance feet, and the swing foot until lift-off) rolls across its bar by at most this (m), from
     # its orientation at the transition's first knot. A stance spans about three transitions of a crawl. 0: free.
-    max_stance_roll_m: float = 0.0
-    landing_search_step_m: float = 0.005  # x_des moves a blocked landing to a free bar point found at this spacing
-    cost_max: float = 1.0e4  # J_max: a larger optimal cost is reported COST_ABOVE_MAX
-    solver: str = "ipopt"  # sqp | ipopt | fatrop
-    hessian_regularization: float = 0.0  # added to the Lagrangian Hessian's diagonal
-    hessian: str = "exact"  # exact (compiled per-stage curvature) | gauss-newton (cost Hessian only)
-    tolerance: float = 1e-6  # NLP primal feasibility tolerance
-    dual_tolerance: float = 1e-2  # stationarity tolerance (Gauss-Newton converges slowly in the duals)
+    max_stance_roll_m: float = param(
+        0.0, "a standing ball foot rolls across its bar at most this per transition, m (0: free)", low=0.0)
+    # x_des moves a blocked landing to a free bar point found at this spacing
+    landing_search_step_m: float = param(0.005, "spacing of the search for a free landing point, m", low=0.0)
+    # the trial loop's J_max too (AccumulateParameters.cost_max): one threshold, 1000
+    cost_max: float = param(1000.0, "J_max: a larger optimal cost is reported COST_ABOVE_MAX", low=0.0)
+    solver: str = param("ipopt", "NLP method", choices=("sqp", "ipopt", "fatrop"))
+    hessian_regularization: float = param(0.0, "added to the Lagrangian Hessian's diagonal", low=0.0)
+    hessian: str = param("exact", "exact: compiled curvature; gauss-newton: the cost Hessian only",
+                         choices=("exact", "gauss-newton"))
+    tolerance: float = param(1e-6, "NLP primal feasibility tolerance", low=0.0)
+    # stationarity tolerance (Gauss-Newton converges slowly in the duals)
+    dual_tolerance: float = param(1e-2, "NLP stationarity tolerance", low=0.0)
     # Weights of eq. 9 (diagonal Q, R, Q_f), per state / input block.
-    weight_momentum: float = 0.1
-    weight_base_position: float = 1.0
-    weight_base_orientation: float = 1.0
-    weight_joints: float = 0.1
-    weight_coparameter: float = 1.0
-    weight_force: float = 1e-5
-    weight_joint_velocity: float = 1e-3
-    terminal_weight_factor: float = 10.0  # Q_f = factor * Q
-    terminal_weight_momentum: float = 10.0  # Q_f on h, so that a transition ends near rest
+    weight_momentum: float = param(0.1, "eq. 9 weight Q on the centroidal momentum", low=0.0)
+    weight_base_position: float = param(1.0, "eq. 9 weight Q on the base position", low=0.0)
+    weight_base_orientation: float = param(1.0, "eq. 9 weight Q on the base orientation", low=0.0)
+    weight_joints: float = param(0.1, "eq. 9 weight Q on the joint positions", low=0.0)
+    weight_coparameter: float = param(1.0, "eq. 9 weight on the landing coparameter", low=0.0)
+    weight_force: float = param(1e-5, "eq. 9 weight R on the contact forces", low=0.0)
+    weight_joint_velocity: float = param(1e-3, "eq. 9 weight R on the joint velocities", low=0.0)
+    terminal_weight_factor: float = param(10.0, "Q_f = factor * Q", low=0.0)
+    terminal_weight_momentum: float = param(10.0, "Q_f on the momentum, so that a transition ends near rest", low=0.0)
 
     def __post_init__(self) -> None:
         if self.solver not in SOLVERS:
@@ -116,18 +125,11 @@ class TOParameters:
         return TOParameters(**data)
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any], strict: bool = True) -> TOParameters:
-        """Build from a mapping; ``strict`` rejects keys that are not TO parameters."""
-        known = {f.name for f in fields(cls)}
-        unknown = set(data) - known
-        if unknown and strict:
-            raise ValueError(f"unknown TO parameter(s) {sorted(unknown)}")
-        return cls(**{k: type(getattr(cls, k))(v) for k, v in data.items() if k in known})
+    def from_dict(cls, data: dict[str, Any]) -> TOParameters:
+        """Build from a mapping; a key that is not a TO parameter is an error naming it."""
+        return parameters_from_mapping(cls, data)
 
     @classmethod
     def from_yaml(cls, path: str | Path) -> TOParameters:
-        """Read the TO parameters of a ROS parameter file (``/**: ros__parameters:``) or a plain mapping."""
-        data = yaml.safe_load(Path(path).read_text()) or {}
-        if "/**" in data:
-            data = data["/**"].get("ros__parameters", {})
-        return cls.from_dict(data, strict=False)
+        """Read the to_server node's parameter file (config/params/to_server.yaml); its node-only keys are skipped."""
+        return load_parameters(cls, path, ignore=TO_NODE_PARAMETERS)
