@@ -38,7 +38,7 @@ def test_planning_stack_passes_each_nodes_params_file_under_its_overrides(tmp_pa
     assert set(harness.started) == {"grid_map", "torso_planner", "to_server_0", "to_server_1", "contact_planner"}
     for name, kwargs in harness.started.items():
         executable = "to_server" if name.startswith("to_server") else name
-        assert kwargs["params_file"] == node_params_file(executable), name  # grid_map has none
+        assert kwargs["params_file"] == node_params_file(executable), name
     for name in ("torso_planner", "to_server_0", "contact_planner"):
         assert harness.started[name]["params_file"].is_file(), name
     assert harness.started["to_server_1"]["parameters"]["service_name"] == pipeline.to_server_service(1)
@@ -49,7 +49,7 @@ def test_execution_nodes_get_their_params_files(monkeypatch):
     harness = _RecordingHarness()
     monkeypatch.setattr(execution, "find_executable", lambda name: Path("/installed") / name)
     execution.start_execution_nodes(harness, REPO / "config" / "grids" / "case1.yaml")
-    assert harness.started["grid_map"]["params_file"] is None  # it has no file
+    assert harness.started["grid_map"]["params_file"] == config_path("params", "grid_map.yaml")
     for name in ("sim", "controller"):
         assert harness.started[name]["params_file"] == config_path("params", f"{name}.yaml"), name
     assert harness.started["sim"]["parameters"] == {"lockstep": True}

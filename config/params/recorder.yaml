@@ -28,3 +28,4 @@
     chunk_size_bytes: 786432     # 768 KiB, libmcap's default
     max_bagfile_size_bytes: 0    # split when a file reaches this size (0: never)
     max_bagfile_duration_s: 0.0  # split when a file spans longer than this (0: never)
+    custom_data: [""]            # "key=value" entries stored in the bag's metadata; empty entries ignored

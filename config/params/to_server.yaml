@@ -6,6 +6,7 @@
     robot_file: ""                   # empty: config/robot/go1.yaml
     service_queue_depth: 1000        # requests (and answers) kept; one is solved at a time, the others answered BUSY
     solver: ipopt                    # sqp | ipopt | fatrop
+    hessian_regularization: 0.0      # added to the Lagrangian Hessian's diagonal
     hessian: exact                   # exact | gauss-newton (drops constraint curvature: stalls on hard steps)
     horizon_s: 0.5                   # T
     knots: 50                        # N

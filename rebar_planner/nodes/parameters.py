@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -128,7 +129,10 @@ class NodeParameters:
         integer = default is Parameter.Type.INTEGER or (isinstance(default, int) and not isinstance(default, bool))
         self._node.declare_parameter(name, default, descriptor(doc, integer))
         self._entries[name] = _Entry(None, (name,), doc, default, on_change)
-        return self._node.get_parameter(name).value
+        try:
+            return self._node.get_parameter(name).value
+        except ParameterUninitializedException:  # declared by type, given no value
+            return None
 
     def _declare_fields(self, group: _Group, defaults: Any, prefix: str, path: tuple[str, ...],
                         exclude: set[str]) -> dict[str, Any]:
