@@ -24,7 +24,7 @@ from rebar_planner.core.accumulate import (
     TransitionOutcome,
     jsonl_appender,
 )
-from rebar_planner.core.experience import Experience
+from rebar_planner.core.experience import Experience, ExperienceParameters
 from rebar_planner.core.experience_store import ExperienceKey, ExperienceStore, StoredPlan, TrialExistsError
 from rebar_planner.core.grid import load_grid
 from rebar_planner.core.modes import LEGS, Foothold, Lead, Mode, ModeFamily
@@ -155,7 +155,8 @@ def test_a_trial_that_reaches_the_goal_commits_its_plan_with_it(grid, tmp_path):
         return StoredPlan("query", trial.record.path_cost, {"modes": len(trial.lead.modes)}, b"npz")
 
     with ExperienceStore(tmp_path / "exp.db") as store:
-        accumulator = ExperienceAccumulator(grid, store.load(grid, "go1"), ToySearch([bad, good]), table,
+        uniform = ExperienceParameters(prior="uniform")  # equal priors: the toy search tries the bad lead first
+        accumulator = ExperienceAccumulator(grid, store.load(grid, "go1", uniform), ToySearch([bad, good]), table,
                                             store=store, key=key, plan_of=plan_of)
         accumulator.run(2)
         assert seen == [1]  # the failed trial 0 keeps no plan

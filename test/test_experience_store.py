@@ -57,7 +57,7 @@ def test_experience_survives_a_restart_and_replays_identically(tmp_path, grid):
     with ExperienceStore(tmp_path / "exp.db") as store:
         assert store.schema_version == SCHEMA_VERSION
         stored = store.updates(key)
-        loaded = store.load(grid, "go1")
+        loaded = store.load(grid, "go1", ExperienceParameters(prior="uniform"))  # the live one's (it has no grid)
     assert [u.cost for u in stored] == [a.cost for a in live.attempts]
     assert any(math.isinf(u.cost) for u in stored)
     q_s, q_d = rng.random((30, 3)), rng.random((30, 3))
