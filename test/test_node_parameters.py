@@ -107,11 +107,11 @@ def test_every_parameter_dataclass_field_is_documented():
 def test_the_one_reader_names_an_unknown_key(tmp_path):
     path = tmp_path / "contact_planner.yaml"
     path.write_text("/**:\n  ros__parameters:\n    search:\n      w_DD: 0.2\n")
-    with pytest.raises(ValueError, match=r"search\.'w_DD'"):
+    with pytest.raises(ValueError, match=r"'search\.w_DD'"):
         load_parameters(SearchParameters, path, "search")
     with pytest.raises(ValueError, match="'bogus'"):
         parameters_from_mapping(TOParameters, {"bogus": 1})
-    with pytest.raises(ValueError, match=r"reachability\.outliers\.'margin'"):
+    with pytest.raises(ValueError, match=r"'reachability\.outliers\.margin'"):
         parameters_from_mapping(ReachabilityParameters, {"outliers": {"margin": 1.0}}, "reachability.")
     path.write_text("/**:\n  ros__parameters:\n    latency_s: 0.002\n    lockstep: true\n    bogus: 1\n")
     with pytest.raises(ValueError, match="'bogus'"):

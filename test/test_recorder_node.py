@@ -316,7 +316,7 @@ def test_recorder_yaml_lists_the_node_defaults(bag_domain: int, tmp_path: Path) 
 
     declared = declared_parameters(RecorderNode, bag_domain, [f"bag_path:={tmp_path / 'run'}"])
     in_file = parameter_file("recorder")
-    assert set(in_file) == set(declared) - {"custom_data"}  # custom_data has no default
-    assert {k: v for k, v in in_file.items() if k != "bag_path"} == {
-        k: declared[k] for k in in_file if k != "bag_path"}
+    assert set(in_file) == set(declared)
+    unset = ("bag_path", "custom_data")  # custom_data has no default: the file lists [""], its empty entry ignored
+    assert {k: v for k, v in in_file.items() if k not in unset} == {k: declared[k] for k in in_file if k not in unset}
     assert (tmp_path / "run" / "metadata.yaml").is_file()

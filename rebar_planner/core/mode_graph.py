@@ -36,6 +36,7 @@ from scipy.spatial import cKDTree
 from rebar_planner.core.grid import Pose2D, RebarGrid
 from rebar_planner.core.modes import LEGS, Foothold, Mode, ModeFamily, stance_footholds, stance_yaw
 from rebar_planner.core.params_doc import param
+from rebar_planner.core.params_file import parameters_from_mapping
 from rebar_planner.core.reachability import ReachabilityModel, inside_regions
 from rebar_planner.core.robot import RobotModel
 
@@ -69,16 +70,12 @@ class ModeGraphParameters:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any] | None) -> ModeGraphParameters:
+        """Build from a mapping (validated; a footfall sequence may be one string, "RL FL RR FR"); a key that is
+        not a field is an error naming it."""
         data = dict(data or {})
-        unknown = sorted(set(data) - set(cls.__dataclass_fields__))
-        if unknown:
-            raise ValueError(f"mode_graph: unknown parameter {unknown[0]!r}")
-        if "footfall_sequence" in data:
-            seq = data["footfall_sequence"]
-            data["footfall_sequence"] = tuple(seq.split() if isinstance(seq, str) else seq)
-        params = cls(**data)
-        params.validate()
-        return params
+        if isinstance(data.get("footfall_sequence"), str):
+            data["footfall_sequence"] = tuple(data["footfall_sequence"].split())
+        return parameters_from_mapping(cls, data)
 
     def validate(self) -> None:
         seq = self.footfall_sequence

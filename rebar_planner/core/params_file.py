@@ -41,7 +41,7 @@ def parameters_from_mapping(cls: type[T], mapping: Mapping[str, Any] | None, whe
     fields = {f.name: f for f in dataclasses.fields(cls)}
     unknown = sorted(set(mapping) - set(fields) - set(ignore))
     if unknown:
-        raise ValueError(f"unknown parameter {where}{unknown[0]!r} (allowed: {', '.join(sorted(fields))})")
+        raise ValueError(f"unknown parameter {where + unknown[0]!r} (allowed: {', '.join(sorted(fields))})")
     defaults = cls() if all(f.default is not dataclasses.MISSING or f.default_factory is not dataclasses.MISSING
                             for f in fields.values()) else None
     values = {}

@@ -9,7 +9,7 @@ and tilt within bounds; a failure is reported with its reason (the TO then has J
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -18,7 +18,7 @@ import pinocchio as pin
 
 from rebar_planner.core.modes import stance_yaw
 from rebar_planner.core.params_doc import param
-from rebar_planner.core.params_file import load_parameters
+from rebar_planner.core.params_file import load_parameters, parameters_from_mapping
 from rebar_planner.core.robot import RobotModel
 
 
@@ -43,11 +43,8 @@ class ProjectionParameters:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> ProjectionParameters:
-        known = {f.name for f in fields(cls)}
-        unknown = set(data) - known
-        if unknown:
-            raise ValueError(f"unknown projection parameter(s) {sorted(unknown)}")
-        return cls(**{k: type(getattr(cls, k))(v) for k, v in data.items()})
+        """Build from a mapping; a key that is not a field is an error naming it."""
+        return parameters_from_mapping(cls, data)
 
     @classmethod
     def from_yaml(cls, path: str | Path, key: str = "projection") -> ProjectionParameters:

@@ -27,6 +27,7 @@ from scipy.optimize import brentq, differential_evolution
 from scipy.special import gammaln
 
 from rebar_planner.core.params_doc import param
+from rebar_planner.core.params_file import parameters_from_mapping
 from rebar_planner.core.robot import RobotModel
 
 DEFAULT_CACHE_DIR = Path("~/.cache/rebar_planner")
@@ -69,21 +70,8 @@ class ReachabilityParameters:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any] | None) -> ReachabilityParameters:
-        """Build from a YAML mapping; unknown keys are errors that name the key."""
-        data = dict(data or {})
-        outliers = data.pop("outliers", None) or {}
-        allowed = {f for f in cls.__dataclass_fields__ if f != "outliers"}
-        unknown = sorted(set(data) - allowed)
-        if unknown:
-            raise ValueError(f"reachability: unknown parameter {unknown[0]!r} (allowed: {', '.join(sorted(allowed))})")
-        unknown = sorted(set(outliers) - set(OutlierRules.__dataclass_fields__))
-        if unknown:
-            raise ValueError(f"reachability.outliers: unknown parameter {unknown[0]!r}")
-        if "exponent_bounds" in data:
-            data["exponent_bounds"] = tuple(float(x) for x in data["exponent_bounds"])
-        params = cls(**data, outliers=OutlierRules(**{k: float(v) for k, v in outliers.items()}))
-        params.validate()
-        return params
+        """Build from a YAML mapping (validated); unknown keys are errors that name the key."""
+        return parameters_from_mapping(cls, data)
 
     def validate(self) -> None:
         if not self.epsilon_m > 0.0:

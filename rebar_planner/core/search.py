@@ -47,7 +47,7 @@ from scipy.spatial import cKDTree
 from rebar_planner.core.mode_graph import ModeGraph, ModeGraphParameters, ModeNode, Successors
 from rebar_planner.core.modes import Lead, ModeFamily
 from rebar_planner.core.params_doc import param
-from rebar_planner.core.params_file import read_ros_parameters
+from rebar_planner.core.params_file import parameters_from_mapping, read_ros_parameters
 from rebar_planner.core.reachability import ReachabilityParameters
 
 EdgeWeight = Callable[[ModeFamily, ModeFamily, np.ndarray, np.ndarray], np.ndarray]
@@ -82,15 +82,8 @@ class SearchParameters:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any] | None) -> SearchParameters:
-        data = dict(data or {})
-        unknown = sorted(set(data) - set(cls.__dataclass_fields__))
-        if unknown:
-            raise ValueError(f"search: unknown parameter {unknown[0]!r}")
-        if "max_expansions" in data:
-            data["max_expansions"] = int(data["max_expansions"])
-        params = cls(**{k: (v if k == "max_expansions" else float(v)) for k, v in data.items()})
-        params.validate()
-        return params
+        """Build from a mapping (validated); a key that is not a field is an error naming it."""
+        return parameters_from_mapping(cls, data)
 
     def validate(self) -> None:
         for name in ("w_D", "w_d", "w_tau"):
@@ -130,9 +123,9 @@ def load_search_parameters(path: str | Path | None = None) -> DiscretePlannerPar
     data = read_ros_parameters(path)
     try:
         return DiscretePlannerParameters(
-            ReachabilityParameters.from_dict(data.get("reachability")),
+            parameters_from_mapping(ReachabilityParameters, data.get("reachability"), "reachability."),
             ModeGraphParameters.from_dict(data.get("mode_graph")),
-            SearchParameters.from_dict(data.get("search")),
+            parameters_from_mapping(SearchParameters, data.get("search"), "search."),
         )
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{path}: {exc}") from None

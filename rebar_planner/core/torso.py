@@ -24,6 +24,7 @@ from scipy.spatial import cKDTree
 
 from rebar_planner.core.grid import Obstacle, RebarGrid
 from rebar_planner.core.params_doc import param
+from rebar_planner.core.params_file import parameters_from_mapping
 
 
 class TorsoPathUnreachable(ValueError):
@@ -45,13 +46,8 @@ class TorsoPlannerParameters:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any] | None) -> TorsoPlannerParameters:
-        data = dict(data or {})
-        unknown = sorted(set(data) - set(cls.__dataclass_fields__))
-        if unknown:
-            raise ValueError(f"torso planner: unknown parameter {unknown[0]!r}")
-        params = cls(**{k: float(v) for k, v in data.items()})
-        params.validate()
-        return params
+        """Build from a mapping (validated); a key that is not a field is an error naming it."""
+        return parameters_from_mapping(cls, data)
 
     def validate(self) -> None:
         for name in self.__dataclass_fields__:
