@@ -317,3 +317,19 @@ def test_grid_map_grid_file_set_publishes_the_new_grid_or_is_refused(harness):
     assert get(harness, "grid_map", ["grid_file"]) == {"grid_file": "case2"}
     harness.spin_once(0.5)
     assert names == [case1, case2]  # the refused file published nothing
+
+
+def test_retune_rebuilds_the_wbc_and_mpc_with_the_new_gains_keeping_the_widened_cones(robot):
+    """The controller's live change: new gains take effect, the friction the reference widened the cones to stays."""
+    from rebar_planner.core.control.controller import LocomotionController
+
+    controller = LocomotionController(robot)
+    controller.wbc.set_friction(0.5)  # as a reference that uses more friction widens it
+    controller.mpc.set_friction(0.45)
+    controller.retune(ControllerParameters(safe_stop_kd=3.0), MpcParameters(weight_force=1e-3),
+                      WbcParameters(kp_swing=1800.0))
+    assert controller.wbc.p.kp_swing == 1800.0 and controller.wbc.friction == 0.5
+    assert controller.mpc.p.weight_force == 1e-3 and controller.mpc.friction == 0.45
+    assert controller.safe_command().kd.tolist() == [3.0] * robot.nj
+    with pytest.raises(ValueError, match="wbc_period_s"):
+        controller.retune(ControllerParameters(wbc_period_s=0.004))

@@ -1,5 +1,6 @@
 # contact_planner node (rebar_planner/nodes/contact_planner.py): every parameter is declared (ros2 param
-# describe); the search group is live (ros2 param set), the rest read at start-up. Core code reads the
+# describe); the search group and the per-request settings (plan_*, reuse_stored_plans, input_timeout) are
+# live (ros2 param set), the rest is read at start-up (read-only). Core code reads the
 # groups with rebar_planner.core.params_file (load_search_parameters, ExperienceParameters.from_yaml).
 /**:
   ros__parameters:
