@@ -333,3 +333,19 @@ def test_retune_rebuilds_the_wbc_and_mpc_with_the_new_gains_keeping_the_widened_
     assert controller.safe_command().kd.tolist() == [3.0] * robot.nj
     with pytest.raises(ValueError, match="wbc_period_s"):
         controller.retune(ControllerParameters(wbc_period_s=0.004))
+
+
+def test_a_node_refuses_to_start_on_a_parameter_it_does_not_declare(ros_domain, tmp_path):
+    """rclpy ignores an override no one declares; a typo in a user's file must not silently mean the default."""
+    import rclpy
+
+    from rebar_planner.nodes.grid_map import GridMapNode
+
+    params = tmp_path / "grid_map.yaml"
+    params.write_text("/**:\n  ros__parameters:\n    grid_file: case2\n    tall_obstacle_hieght: 0.2\n")
+    rclpy.init(args=["--ros-args", "--params-file", str(params)], domain_id=ros_domain)
+    try:
+        with pytest.raises(ValueError, match="unknown parameter 'tall_obstacle_hieght'"):
+            GridMapNode()
+    finally:
+        rclpy.try_shutdown()

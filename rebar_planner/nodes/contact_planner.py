@@ -156,6 +156,7 @@ class ContactPlannerNode(Node):
         self.experience_params = declared.declare(ExperienceParameters, "experience.")
         trial = declared.declare(AccumulateParameters, "trial.", exclude=("use_torso_path", "run_name"))
         self.cost_max = trial.cost_max  # J_max; the torso-path use and the run name are per request
+        declared.refuse_unknown_overrides()
         db = Path(value("experience_db")).expanduser() if value("experience_db") else default_experience_db()
         db.parent.mkdir(parents=True, exist_ok=True)
         self.store = ExperienceStore(db)  # thread-safe: lookups read on their own read-only connections

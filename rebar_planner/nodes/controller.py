@@ -114,6 +114,7 @@ class ControllerNode(Node):
                                fixed={"control_period_s": params.wbc_period_s},
                                on_change=lambda p: self.controller.retune(wbc_params=p))
         estimator = declared.declare(EstimatorParameters, "estimator.")
+        declared.refuse_unknown_overrides()
         self.robot = RobotModel.from_yaml(robot_file or None)  # empty: the default robot
         self.controller = LocomotionController(self.robot, params, mpc, wbc, estimator)
         self._joints: JointState | None = None

@@ -34,6 +34,7 @@ class GridMapNode(Node):
         grid_file = declared.declare_plain(
             "grid_file", "case1", "scenario name (case1) or grid file; a set loads and publishes it (a bad file "
             "is refused with the reason, the previous grid stays)", live=True, on_change=self._on_grid_file)
+        declared.refuse_unknown_overrides()
         self._grid_pub = self.create_publisher(RebarGridMsg, "/rebar_grid", LATCHED)
         self._marker_pub = self.create_publisher(MarkerArray, "/rebar_grid/markers", LATCHED)
         self.create_service(LoadGrid, "~/load_grid", self._on_load_grid)

@@ -134,6 +134,15 @@ class NodeParameters:
         except ParameterUninitializedException:  # declared by type, given no value
             return None
 
+    def refuse_unknown_overrides(self) -> None:
+        """After every declaration: a ``--params-file`` or ``-p`` entry this node does not declare is a typo, which
+        rclpy would ignore; refuse to start, naming it."""
+        overrides = getattr(self._node, "_parameter_overrides", {})  # rclpy keeps no public list of them
+        unknown = sorted(name for name in overrides
+                         if not self._node.has_parameter(name) and not name.startswith("qos_overrides."))
+        if unknown:
+            raise ValueError(f"unknown parameter {unknown[0]!r}: {self._node.get_name()} does not declare it")
+
     def _declare_fields(self, group: _Group, defaults: Any, prefix: str, path: tuple[str, ...],
                         exclude: set[str]) -> dict[str, Any]:
         values = {}

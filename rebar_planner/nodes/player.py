@@ -34,7 +34,8 @@ class PlayerNode(Node):
 
     def __init__(self) -> None:
         super().__init__("player")
-        declare = NodeParameters(self).declare_plain
+        declared = NodeParameters(self)
+        declare = declared.declare_plain
         p = {
             "bag_path": declare("bag_path", "", "required: the bag directory (or one .mcap file)"),
             "rate": declare("rate", 1.0, "playback speed factor", low=0.0),
@@ -51,6 +52,7 @@ class PlayerNode(Node):
             "publisher_depth": declare("publisher_depth", 10, "history of volatile topics (latched keep 1)", low=1),
             "exit_when_done": declare("exit_when_done", True, "false: stay up (latched topics stay available)"),
         }
+        declared.refuse_unknown_overrides()
 
         if not p["bag_path"]:
             raise BagError("parameter bag_path is empty: which bag should be played?")

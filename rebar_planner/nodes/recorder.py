@@ -40,7 +40,8 @@ class RecorderNode(Node):
 
     def __init__(self) -> None:
         super().__init__("recorder")
-        declare = NodeParameters(self).declare_plain
+        declared = NodeParameters(self)
+        declare = declared.declare_plain
         p = {
             "bag_path": declare("bag_path", "", "bag directory; empty: ./rosbag2_YYYY_MM_DD-HH_MM_SS"),
             "topics": declare("topics", PROJECT_TOPICS, "topics to record (those that appear later are picked up)"),
@@ -59,6 +60,7 @@ class RecorderNode(Node):
             "custom_data": declare("custom_data", Parameter.Type.STRING_ARRAY,
                                    "key=value entries stored in the bag's metadata"),
         }
+        declared.refuse_unknown_overrides()
         bag_path = Path(p["bag_path"] or default_bag_name())
         custom = dict(entry.partition("=")[::2] for entry in p["custom_data"] or [] if entry)
         options = WriterOptions(

@@ -134,6 +134,7 @@ class SimNode(Node):
             "where ~/reset puts the robot: pinocchio q (base x y z, quaternion x y z w, joints); unset or empty: "
             "the nominal stance at the grid's start", live=True)
         self.params = declared.declare(SimParameters)
+        declared.refuse_unknown_overrides()
         self.robot = RobotModel.from_yaml(robot_file or None)  # empty: the default robot
         self.sim: RebarSim | None = None
         self.muted = False

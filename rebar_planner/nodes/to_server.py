@@ -54,6 +54,7 @@ class ToServerNode(Node):
                                              low=1)
         to_params = declared.declare(TOParameters)
         projection = declared.declare(ProjectionParameters, "projection.")
+        declared.refuse_unknown_overrides()
         robot_file = robot_file or None  # None: the shipped Go1
         started = time.perf_counter()
         self.solver = TransitionSolver(RobotModel.from_yaml(robot_file), to_params, projection)

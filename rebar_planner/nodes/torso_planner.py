@@ -29,7 +29,9 @@ class TorsoPlannerNode(Node):
 
     def __init__(self) -> None:
         super().__init__("torso_planner")
-        self._params = NodeParameters(self).declare(TorsoPlannerParameters)
+        declared = NodeParameters(self)
+        self._params = declared.declare(TorsoPlannerParameters)
+        declared.refuse_unknown_overrides()
         self.planner: TorsoPlanner | None = None
         self._fingerprint: str | None = None
         self._path_pub = self.create_publisher(Path, "/torso_path", LATCHED)
