@@ -6,6 +6,7 @@
     robot_file: ""                   # empty: config/robot/go1.yaml
     service_queue_depth: 1000        # requests (and answers) kept; one is solved at a time, the others answered BUSY
     solver: ipopt                    # sqp | ipopt | fatrop
+    hessian_regularization: 0.0      # added to the Lagrangian Hessian's diagonal
     hessian: exact                   # exact | gauss-newton (drops constraint curvature: stalls on hard steps)
     horizon_s: 0.5                   # T
     knots: 50                        # N
@@ -31,7 +32,7 @@
     warm_start_cache: 256            # last solution per edge, reused as the first attempt's initial guess
     warm_start_coparameter_digits: 4
     balance_com: true                # x_des keeps the CoM over the stance triangles
-    cost_max: 10000.0                # J_max
+    cost_max: 1000.0                 # J_max, the contact planner's trial.cost_max too
     tolerance: 1.0e-6
     dual_tolerance: 1.0e-2
     weight_momentum: 0.1
