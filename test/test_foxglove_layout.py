@@ -26,5 +26,6 @@ def test_every_topic_the_layout_shows_is_one_the_recorder_records():
     text = LAYOUT.read_text()
     shown = set(re.findall(r'"(/[a-z_/]+?)(?:[.\[][^"]*)?"', text)) - {"/move_base_simple/goal", "/clicked_point"}
     assert shown, "no topic found in the layout"
-    assert shown <= set(PROJECT_TOPICS), sorted(shown - set(PROJECT_TOPICS))
+    recorded = {topic if topic.startswith("/") else f"/{topic}" for topic in PROJECT_TOPICS}  # a root recorder's
+    assert shown <= recorded, sorted(shown - recorded)
     assert {"/robot_description", "/rebar_grid/markers", "/diagnostics"} <= shown
