@@ -9,8 +9,12 @@ from the previous pass's solution of each edge (the solver's warm-start cache). 
 baseline is ipopt with the Gauss-Newton Hessian, cold, measured in the same run. Prints a table
 (median, p99, iterations, ratio against the baseline) and, as the last line, one JSON object.
 
+With ``--peer`` (the default where .peer-venv exists, scripts/peer_venv.sh) the transitions one row solved
+(``--peer-row``) go to crocoddyl FDDP and mim-solvers CSQP (bench/peer_crocoddyl.py, in the peer venv) in
+the same run: peer rows, each of our rows' median as a ratio of the peer's, and what the peer's problem lacks.
+
     .venv/bin/python bench/to.py [--quick] [--rows ipopt:exact,ipopt:gauss-newton,sqp:exact,fatrop:exact]
-                                 [--steps 8] [--repeats 3] [--lead searched|straight]
+                                 [--steps 8] [--repeats 3] [--lead searched|straight] [--peer | --no-peer]
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -30,6 +35,10 @@ from rebar_planner.core.robot import RobotModel
 from rebar_planner.core.to.example_lead import straight_lead, with_landing
 from rebar_planner.core.to.parameters import TOParameters
 from rebar_planner.core.to.solve import TransitionSolver
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from peer_report import compare, print_peer  # bench/, beside this script
+from peer_transitions import PEER_VENV, PeerUnavailable, run_peer, transition_record, transitions_document
 
 GRID = Path(__file__).resolve().parents[1] / "config" / "grids" / "case1.yaml"
 BASELINE = "ipopt:gauss-newton"
@@ -54,12 +63,14 @@ def searched_lead(robot: RobotModel, grid, steps: int):
 
 
 def run_lead(solver: TransitionSolver, grid, modes, method: str, seed: int, start=None) -> list[dict]:
-    """Solve the lead's transitions in order; stop at the first failure (later ones have no start)."""
+    """Solve the lead's transitions in order; stop at the first failure (later ones have no start).
+    Each record keeps its ``result`` and swing leg (for the peer), dropped before the summary."""
     records, state, modes = [], start, list(modes)
     for i in range(len(modes) - 1):
         result = solver.solve(grid, modes[i], modes[i + 1], state, seed=seed + i, solver=method)
         records.append({"transition": i, "success": result.success, "time_s": result.solve_time_s,
-                        "iterations": result.iterations, "cost": result.cost, "message": result.message})
+                        "iterations": result.iterations, "cost": result.cost, "message": result.message,
+                        "result": result, "swing_leg": modes[i].family.swing_leg})
         if not result.success:
             break
         modes = with_landing(modes, i, modes[i].family.swing_leg, result.landing_coparameter)
@@ -71,6 +82,23 @@ def percentile(values: list[float], q: float) -> float:
     return float(np.percentile(values, q)) if values else float("nan")
 
 
+def peer_comparison(robot: RobotModel, records: list[dict], ours: dict[str, dict], args) -> dict:
+    """Run the peer on the transitions ``--peer-row`` solved; print its rows and our ratios against it."""
+    if not records:
+        print(f"peer: skipped, row {args.peer_row} solved no transition (--peer-row picks another)")
+        return {"error": f"row {args.peer_row} solved no transition"}
+    with tempfile.TemporaryDirectory() as folder:
+        path = args.peer_file or Path(folder) / "transitions.json"
+        try:
+            peer = run_peer(transitions_document(robot, TOParameters(), records), path, args.peer_timeout_s)
+        except PeerUnavailable as exc:
+            print(f"peer: {exc}")
+            return {"error": str(exc)}
+    comparison = compare(peer, ours)
+    print_peer(comparison, args.peer_row, len(records))
+    return comparison
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="one pass over a two-transition lead per row")
@@ -79,6 +107,14 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=8, help="transitions in the lead")
     parser.add_argument("--repeats", type=int, default=3, help="passes over the lead per row")
     parser.add_argument("--lead", choices=["searched", "straight"], default="searched")
+    parser.add_argument("--peer", action=argparse.BooleanOptionalAction, default=PEER_VENV.exists(),
+                        help="also solve the transitions with crocoddyl FDDP and mim-solvers CSQP (default: "
+                             "where .peer-venv exists; scripts/peer_venv.sh makes it)")
+    parser.add_argument("--peer-row", default=f"{TOParameters().solver}:{TOParameters().hessian}",
+                        help="the row whose solved transitions the peer gets (default: the product's solver)")
+    parser.add_argument("--peer-timeout-s", type=float, default=900.0, help="the peer run's time limit")
+    parser.add_argument("--peer-file", type=Path, default=None,
+                        help="keep the transitions handed to the peer here (default: a temporary file)")
     args = parser.parse_args()
     steps, repeats = (2, 1) if args.quick else (args.steps, args.repeats)
     rows = [r.strip() for r in args.rows.split(",") if r.strip()]
@@ -95,6 +131,7 @@ def main() -> None:
         modes, start = straight_lead(robot, grid, steps).modes, None
 
     results: dict[str, dict] = {}
+    peer_records: list[dict] = []
     for row in rows:
         method, hessian, warm = [*row.split(":"), "", ""][:3]
         params = TOParameters(hessian=hessian or "exact", warm_start_cache=256 if warm == "warm" else 0)
@@ -106,8 +143,11 @@ def main() -> None:
             continue
         records = []
         for r in range(repeats):
-            records += run_lead(solver, grid, modes, method, seed=r * 100, start=start)
+            records += [{**rec, "pass": r} for rec in run_lead(solver, grid, modes, method, seed=r * 100, start=start)]
         solved = [rec for rec in records if rec["success"]]
+        if row == args.peer_row:
+            peer_records = [transition_record(robot, params, rec["result"], rec["swing_leg"], rec["transition"],
+                                              rec["pass"]) for rec in solved]
         times = [rec["time_s"] for rec in solved]
         results[row] = {
             "transitions": len(records), "solved": len(solved),
@@ -134,6 +174,8 @@ def main() -> None:
     summary = {"bench": "to", "median_s": valid.get(best, {}).get("median_s"),
                "p99_s": valid.get(best, {}).get("p99_s"), "best": best, "baseline": BASELINE, "build_s": build_s,
                "rows": results}
+    if args.peer:
+        summary["peer"] = peer_comparison(robot, peer_records, valid, args)
     print(json.dumps(summary, default=lambda v: None if v != v else v))
 
 
