@@ -126,8 +126,7 @@ def contact_forces(problem: crocoddyl.ShootingProblem) -> list[np.ndarray]:
     forces = []
     for data in problem.runningDatas:
         contacts = data.differential.multibody.contacts.contacts
-        forces.append(np.array([contacts[key].f_local.linear if hasattr(contacts[key], "f_local")
-                                else contacts[key].f.linear for key in contacts.todict()]))
+        forces.append(np.array([contact.f.linear for contact in contacts.todict().values()]))
     return forces
 
 
@@ -168,14 +167,16 @@ def solve(builder: StepProblem, transition: dict, name: str, guess: tuple[list, 
     started = time.perf_counter()
     converged = bool(solver.solve(xs, us, spec["max_iterations"], False))
     elapsed = time.perf_counter() - started
+    # Copied at once: an element of mim-solvers' xs read on its own can be a dangling view.
+    xs, us = [np.array(x) for x in solver.xs], [np.array(u) for u in solver.us]
     swing = builder.frames[transition["swing_leg"]]
     record = {"time_s": elapsed, "iterations": int(solver.iter), "converged": converged,
-              "swing_error_m": swing_error_m(builder.model, transition, swing, np.asarray(solver.xs[-1])),
+              "swing_error_m": swing_error_m(builder.model, transition, swing, xs[-1]),
               "friction_violation_n": friction_violation_n(contact_forces(problem), spec["friction_coefficient"])}
-    return record, ([np.array(x) for x in solver.xs], [np.array(u) for u in solver.us])
+    return record, (xs, us)
 
 
-def shifted(solution: tuple[list, list], x0: np.ndarray, nq: int) -> tuple[list, list]:
+def shifted(solution: tuple[list, list], x0: np.ndarray) -> tuple[list, list]:
     """A previous step's solution moved so that it starts at ``x0``: base positions translated, xs[0] = x0."""
     xs, us = solution
     offset = x0[:3] - xs[0][:3]
@@ -200,7 +201,7 @@ def main() -> None:
         last = previous.get(transition["pass"])
         if last is not None and last[0] == transition["index"] - 1:
             x0 = np.concatenate([transition["q0"], transition["v0"]])
-            warm, _ = solve(builder, transition, "fddp", shifted(last[1], x0, model.nq))
+            warm, _ = solve(builder, transition, "fddp", shifted(last[1], x0))
             rows["fddp:warm"].append({**tag, **warm})
         previous[transition["pass"]] = (transition["index"], solution)
         rows["csqp"].append({**tag, **solve(builder, transition, "csqp", None)[0]})
