@@ -155,9 +155,11 @@ def make_solver(name: str, problem: crocoddyl.ShootingProblem, spec: dict):
 
 
 def solve(builder: StepProblem, transition: dict, name: str, guess: tuple[list, list] | None) -> tuple[dict, tuple]:
-    """One solve; the timing covers the solver's iterations only (building the models is not counted)."""
+    """One solve; ``time_s`` covers the solver's iterations, ``build_s`` the models' construction."""
     spec = builder.spec
+    built = time.perf_counter()
     problem = builder.build(transition, hard_friction=name == "csqp")
+    build_s = time.perf_counter() - built
     solver = make_solver(name, problem, spec)
     if guess is None:
         xs = [problem.x0] * (problem.T + 1)
@@ -170,7 +172,7 @@ def solve(builder: StepProblem, transition: dict, name: str, guess: tuple[list, 
     # Copied at once: an element of mim-solvers' xs read on its own can be a dangling view.
     xs, us = [np.array(x) for x in solver.xs], [np.array(u) for u in solver.us]
     swing = builder.frames[transition["swing_leg"]]
-    record = {"time_s": elapsed, "iterations": int(solver.iter), "converged": converged,
+    record = {"time_s": elapsed, "build_s": build_s, "iterations": int(solver.iter), "converged": converged,
               "swing_error_m": swing_error_m(builder.model, transition, swing, xs[-1]),
               "friction_violation_n": friction_violation_n(contact_forces(problem), spec["friction_coefficient"])}
     return record, (xs, us)

@@ -13,7 +13,8 @@ PEER_LACKS = (
     "stance foot roll bound, base tilt bound, joint position and velocity limits, torque limits",
     "a sampled x_des to track (the peer regularises to the start posture at rest) and the retries",
 )
-PEER_HAS = "full rigid-body dynamics (ours: centroidal dynamics + kinematics); its timing is the solve only"
+PEER_HAS = ("full rigid-body dynamics (ours: centroidal dynamics + kinematics); its time is the solve only "
+            "(ours: the whole request, x_des included), its models' construction is the build column")
 
 
 def row_stats(records: list[dict]) -> dict:
@@ -25,7 +26,8 @@ def row_stats(records: list[dict]) -> dict:
         return float(np.percentile(values, q)) if values else None
 
     return {"transitions": len(records), "converged": len(done), "median_s": stat(times, 50),
-            "p99_s": stat(times, 99), "median_iterations": stat([r["iterations"] for r in records], 50),
+            "p99_s": stat(times, 99), "median_build_s": stat([r["build_s"] for r in records], 50),
+            "median_iterations": stat([r["iterations"] for r in records], 50),
             "max_swing_error_m": max((r["swing_error_m"] for r in records), default=None),
             "max_friction_violation_n": max((r["friction_violation_n"] for r in records), default=None)}
 
@@ -47,12 +49,13 @@ def print_peer(comparison: dict, source_row: str, count: int) -> None:
     versions = comparison["versions"]
     print(f"\npeer on the {count} transitions {source_row} solved (crocoddyl {versions.get('crocoddyl', '?')}, "
           f"pinocchio {versions.get('pinocchio', '?')}; same start state, footholds, landing point, T, N)")
-    print(f"{'peer':<20} {'converged':>9} {'median s':>9} {'p99 s':>8} {'iters':>6} {'swing err m':>12} "
-          f"{'friction N':>11}")
+    print(f"{'peer':<20} {'converged':>9} {'median s':>9} {'p99 s':>8} {'iters':>6} {'build s':>8} "
+          f"{'swing err m':>12} {'friction N':>11}")
     for name, st in comparison["rows"].items():
         print(f"{name:<20} {st['converged']:>4}/{st['transitions']:<4} {_cell(st['median_s'], '9.3f')} "
               f"{_cell(st['p99_s'], '8.3f')} {_cell(st['median_iterations'], '6.0f')} "
-              f"{_cell(st['max_swing_error_m'], '12.4f')} {_cell(st['max_friction_violation_n'], '11.2f')}")
+              f"{_cell(st['median_build_s'], '8.3f')} {_cell(st['max_swing_error_m'], '12.4f')} "
+              f"{_cell(st['max_friction_violation_n'], '11.2f')}")
     names = list(comparison["rows"])
     print(f"{'ours / peer median':<20} " + " ".join(f"{n:>10}" for n in names))
     for mine, ratio in comparison["ratios"].items():
