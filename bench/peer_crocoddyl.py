@@ -21,7 +21,7 @@ import sys
 import time
 from pathlib import Path
 
-import crocoddyl
+import crocoddyl  # before mim_solvers: its module needs the boost libraries crocoddyl loads
 import mim_solvers
 import numpy as np
 import pinocchio as pin
@@ -51,6 +51,7 @@ class StepProblem:
         self.dt_s = spec["horizon_s"] / spec["knots"]
 
     def _contacts(self, feet: dict[str, np.ndarray]) -> crocoddyl.ContactModelMultiple:
+        """3D point contacts holding each of ``feet`` at its world position (m)."""
         contacts = crocoddyl.ContactModelMultiple(self.state, self.nu)
         for leg, position in feet.items():
             contact = crocoddyl.ContactModel3D(self.state, self.frames[leg], np.asarray(position),
@@ -59,10 +60,12 @@ class StepProblem:
         return contacts
 
     def _cone(self, min_force_n: float) -> crocoddyl.FrictionCone:
+        """Pyramid inscribed in the cone about world z (bars are level), normal force at least ``min_force_n``."""
         return crocoddyl.FrictionCone(np.eye(3), self.spec["friction_coefficient"], CONE_FACETS, True, min_force_n)
 
     def _regularisation(self, costs: crocoddyl.CostModelSum, x_ref: np.ndarray, factor: float,
                         terminal: bool) -> None:
+        """State regularisation (our TO's block weights, x ``factor``) and, on running knots, torque's."""
         weights = np.concatenate([np.full(3, self.w["base_position"]), np.full(3, self.w["base_orientation"]),
                                   np.full(self.model.nv - 6, self.w["joints"]), np.full(6, self.w["base_velocity"]),
                                   np.full(self.model.nv - 6, self.w["joint_velocity"])]) * factor
@@ -75,6 +78,7 @@ class StepProblem:
 
     def _foot_target(self, costs: crocoddyl.CostModelSum, leg: str, target: np.ndarray, weight: float,
                      name: str) -> None:
+        """A cost on the foot frame's distance from ``target`` (m)."""
         residual = crocoddyl.ResidualModelFrameTranslation(self.state, self.frames[leg], np.asarray(target), self.nu)
         costs.addCost(name, crocoddyl.CostModelResidual(self.state, residual), weight)
 
@@ -114,6 +118,7 @@ class StepProblem:
         return crocoddyl.IntegratedActionModelEuler(dynamics, 0.0 if terminal else self.dt_s)
 
     def build(self, transition: dict, hard_friction: bool) -> crocoddyl.ShootingProblem:
+        """N running knots from the transition's start state and a terminal one with the landing cost."""
         x0 = np.concatenate([transition["q0"], transition["v0"]])
         x_ref = np.concatenate([transition["q0"], np.zeros(self.model.nv)])  # the start posture, at rest
         running = [self._knot(transition, k, x_ref, hard_friction, False) for k in range(self.spec["knots"])]
@@ -147,6 +152,7 @@ def swing_error_m(model: pin.Model, transition: dict, frame_id: int, x_final: np
 
 
 def make_solver(name: str, problem: crocoddyl.ShootingProblem, spec: dict):
+    """FDDP (crocoddyl's defaults) or CSQP (mim-solvers' defaults, our TO's termination tolerance)."""
     if name == "csqp":
         solver = mim_solvers.SolverCSQP(problem)
         solver.termination_tolerance = spec["tolerance"]

@@ -23,6 +23,7 @@ def row_stats(records: list[dict]) -> dict:
     times = [r["time_s"] for r in done]
 
     def stat(values: list[float], q: float) -> float | None:
+        """Percentile ``q``, None over no values."""
         return float(np.percentile(values, q)) if values else None
 
     return {"transitions": len(records), "converged": len(done), "median_s": stat(times, 50),
@@ -41,6 +42,7 @@ def compare(peer: dict, ours: dict[str, dict]) -> dict:
 
 
 def _cell(value: float | None, fmt: str) -> str:
+    """A table cell: the number, or '-' where there is none."""
     return format(value, fmt) if value is not None else "-"
 
 

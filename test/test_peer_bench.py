@@ -60,6 +60,7 @@ def document() -> dict:
 
 
 def keys_read(source: str, name: str) -> set[str]:
+    """The string keys ``source`` reads from the mapping named ``name`` (name["key"])."""
     return set(re.findall(rf'{name}\["(\w+)"\]', source))
 
 
