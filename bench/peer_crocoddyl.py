@@ -122,8 +122,12 @@ class StepProblem:
         x0 = np.concatenate([transition["q0"], transition["v0"]])
         x_ref = np.concatenate([transition["q0"], np.zeros(self.model.nv)])  # the start posture, at rest
         running = [self._knot(transition, k, x_ref, hard_friction, False) for k in range(self.spec["knots"])]
-        return crocoddyl.ShootingProblem(x0, running, self._knot(transition, self.spec["knots"], x_ref,
-                                                                 hard_friction, True))
+        problem = crocoddyl.ShootingProblem(x0, running, self._knot(transition, self.spec["knots"], x_ref,
+                                                                    hard_friction, True))
+        # crocoddyl evaluates the knots on one OpenMP thread per core by default; on a shared machine a
+        # descheduled thread stalls the other at every barrier (solves 10-40x slower), and our TO uses one.
+        problem.nthreads = self.spec["threads"]
+        return problem
 
 
 def contact_forces(problem: crocoddyl.ShootingProblem) -> list[np.ndarray]:

@@ -100,9 +100,11 @@ def transition_record(robot: RobotModel, params: TOParameters, result: Transitio
     }
 
 
-def transitions_document(robot: RobotModel, params: TOParameters, records: list[dict]) -> dict:
-    """The whole file: the robot, the horizon and model settings, the peer's weights and the transitions."""
+def transitions_document(robot: RobotModel, params: TOParameters, records: list[dict], threads: int = 1) -> dict:
+    """The whole file: the robot, the horizon and model settings, the peer's weights and threads (crocoddyl
+    evaluates knots in parallel; our TO solves on one thread), and the transitions."""
     return {
+        "threads": threads,
         "version": FORMAT_VERSION, "urdf_path": str(robot.config.urdf_path), "joint_names": list(robot.joint_names),
         "foot_frames": dict(robot.config.foot_frames), "horizon_s": params.horizon_s, "knots": params.knots,
         "support_knots": params.support_knots, "friction_coefficient": params.friction_coefficient,

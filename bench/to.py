@@ -90,7 +90,8 @@ def peer_comparison(robot: RobotModel, records: list[dict], ours: dict[str, dict
     with tempfile.TemporaryDirectory() as folder:
         path = args.peer_file or Path(folder) / "transitions.json"
         try:
-            peer = run_peer(transitions_document(robot, TOParameters(), records), path, args.peer_timeout_s)
+            document = transitions_document(robot, TOParameters(), records, args.peer_threads)
+            peer = run_peer(document, path, args.peer_timeout_s)
         except PeerUnavailable as exc:
             print(f"peer: {exc}")
             return {"error": str(exc)}
@@ -113,6 +114,8 @@ def main() -> None:
     parser.add_argument("--peer-row", default=f"{TOParameters().solver}:{TOParameters().hessian}",
                         help="the row whose solved transitions the peer gets (default: the product's solver)")
     parser.add_argument("--peer-timeout-s", type=float, default=900.0, help="the peer run's time limit")
+    parser.add_argument("--peer-threads", type=int, default=1,
+                        help="threads crocoddyl evaluates the knots on (ours solves on one)")
     parser.add_argument("--peer-file", type=Path, default=None,
                         help="keep the transitions handed to the peer here (default: a temporary file)")
     args = parser.parse_args()
