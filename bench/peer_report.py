@@ -63,7 +63,8 @@ def print_peer(comparison: dict, source_row: str, count: int) -> None:
     for mine, ratio in comparison["ratios"].items():
         print(f"{mine:<20} " + " ".join(f"{_cell(ratio[n], '10.2f')}" for n in names))
     print("fddp:warm starts from its solution of the previous step of the pass, moved to the new start; "
-          "swing err: at the last knot; friction N: largest excess over |f_t| <= mu f_z")
+          "swing err: at the last knot; friction N: largest excess over |f_t| <= mu f_z; a peer solve that "
+          "did not converge (csqp: KKT above our tolerance) is left out of its times, as our failures are")
     print(f"the peer has {PEER_HAS}; it lacks:")
     for item in PEER_LACKS:
         print(f"  - {item}")
