@@ -137,3 +137,22 @@ def test_fingerprint_depends_on_geometry_only():
     b = parse_grid(variant("name", "other"))
     c = parse_grid(variant("obstacles.0.center", [0.5, 0.16, 0.04]))
     assert a.fingerprint() == b.fingerprint() != c.fingerprint()
+
+
+def test_a_broken_file_names_every_problem_at_once(tmp_path):
+    """Issue #17: every missing or unknown key, bad bar and bad obstacle in one message, not one per attempt."""
+    path = tmp_path / "bad.yaml"
+    path.write_text("version: 1\nname: bad\nstart: {x: 0.1, y: 0.1}\ngoal: {x: 0.2}\nbars:\n"
+                    "  - {id: 0, start: [0, 0, 0]}\n  - {id: 1, end: [0, 0, 0], colour: red}\n"
+                    "  - {id: 2, start: [0, 0, 0], end: [1, 0, 0]}\n"
+                    "obstacles:\n  - {id: 0, center: [0, 0, 0], size: [0.1, -1, 0.1]}\n")
+    with pytest.raises(GridError) as error:
+        load_grid(path)
+    message = str(error.value)
+    for part in ("bars[0]: missing required key 'end'", "bars[1]: unknown key 'colour'",
+                 "bars[1]: missing required key 'start'", "goal: missing required key 'y'",
+                 "obstacles[0].size[1]: must be positive"):
+        assert part in message, message
+    path.write_text("version: 1\nbars: []\n")
+    with pytest.raises(GridError, match="missing required keys 'goal', 'name', 'start'"):
+        load_grid(path)

@@ -239,13 +239,40 @@ _POSE_KEYS = {"x", "y", "yaw"}
 def _check_keys(mapping: Any, where: str, allowed: set[str], required: set[str]) -> dict:
     if not isinstance(mapping, dict):
         raise GridError(f"{where}: expected a mapping, got {mapping!r}")
-    unknown = sorted(set(mapping) - allowed)
-    if unknown:
-        raise GridError(f"{where}: unknown key '{unknown[0]}' (allowed: {', '.join(sorted(allowed))})")
+    unknown = sorted(str(k) for k in set(mapping) - allowed)
     missing = sorted(required - set(mapping))
+    problems = []
+    if unknown:
+        problems.append(f"{where}: unknown {_keys(unknown)} (allowed: {', '.join(sorted(allowed))})")
     if missing:
-        raise GridError(f"{where}: missing required key '{missing[0]}'")
+        problems.append(f"{where}: missing required {_keys(missing)}")
+    if problems:
+        raise GridError("; ".join(problems))
     return mapping
+
+
+def _keys(names: list[str]) -> str:
+    """``key 'a'`` or ``keys 'a', 'b'``: every offending key in one message."""
+    return ("key " if len(names) == 1 else "keys ") + ", ".join(f"'{n}'" for n in names)
+
+
+class _Problems:
+    """Collects the GridErrors of independent parts of a file, so that one message names them all."""
+
+    def __init__(self) -> None:
+        self.messages: list[str] = []
+
+    def attempt(self, parse, *args):
+        """``parse(*args)``, or None after noting its GridError."""
+        try:
+            return parse(*args)
+        except GridError as exc:
+            self.messages.append(str(exc))
+            return None
+
+    def raise_any(self) -> None:
+        if self.messages:
+            raise GridError("; ".join(self.messages))
 
 
 def _number(value: Any, where: str) -> float:
@@ -313,8 +340,8 @@ def parse_grid(data: Any, source: str = "<grid>") -> RebarGrid:
         raise GridError(f"{source}: {exc}") from None
 
 
-def _parse_grid(data: Any) -> RebarGrid:
-    m = _check_keys(data, "grid", _TOP_KEYS, _REQUIRED_TOP)
+def _check_header(m: dict) -> None:
+    """version, name and frame_id of a grid file."""
     if m["version"] != GRID_FILE_VERSION:
         raise GridError(f"version: unsupported version {m['version']!r} (expected {GRID_FILE_VERSION})")
     if not isinstance(m["name"], str) or not m["name"]:
@@ -322,23 +349,43 @@ def _parse_grid(data: Any) -> RebarGrid:
     frame_id = m.get("frame_id", "map")
     if not isinstance(frame_id, str) or not frame_id:
         raise GridError(f"frame_id: expected a non-empty string, got {frame_id!r}")
-    diameter = _positive(m.get("bar_diameter", 0.0127), "bar_diameter")
 
-    bars = _lattice_bars(m["lattice"], diameter) if "lattice" in m else []
+
+def _explicit_bar(entry: Any, where: str, diameter: float) -> Bar:
+    b = _check_keys(entry, where, _BAR_KEYS, {"id", "start", "end"})
+    return Bar(_integer(b["id"], f"{where}.id"), _vector(b["start"], f"{where}.start"),
+               _vector(b["end"], f"{where}.end"), _positive(b.get("diameter", diameter), f"{where}.diameter"))
+
+
+def _obstacle(entry: Any, where: str) -> Obstacle:
+    o = _check_keys(entry, where, _OBSTACLE_KEYS, {"id", "center", "size"})
+    size = _vector(o["size"], f"{where}.size")
+    for k, s in enumerate(size):
+        if s <= 0.0:
+            raise GridError(f"{where}.size[{k}]: must be positive, got {s}")
+    return Obstacle(_integer(o["id"], f"{where}.id"), _vector(o["center"], f"{where}.center"), size,
+                    _number(o.get("yaw", 0.0), f"{where}.yaw"))
+
+
+def _parse_grid(data: Any) -> RebarGrid:
+    m = _check_keys(data, "grid", _TOP_KEYS, _REQUIRED_TOP)
+    problems = _Problems()
+    problems.attempt(_check_header, m)
+    diameter = problems.attempt(_positive, m.get("bar_diameter", 0.0127), "bar_diameter") or 0.0127
+    bars = (problems.attempt(_lattice_bars, m["lattice"], diameter) or []) if "lattice" in m else []
     explicit = m.get("bars", []) or []
     if not isinstance(explicit, list):
         raise GridError(f"bars: expected a list, got {explicit!r}")
     for i, entry in enumerate(explicit):
-        where = f"bars[{i}]"
-        b = _check_keys(entry, where, _BAR_KEYS, {"id", "start", "end"})
-        bars.append(
-            Bar(
-                _integer(b["id"], f"{where}.id"),
-                _vector(b["start"], f"{where}.start"),
-                _vector(b["end"], f"{where}.end"),
-                _positive(b.get("diameter", diameter), f"{where}.diameter"),
-            )
-        )
+        bar = problems.attempt(_explicit_bar, entry, f"bars[{i}]", diameter)
+        if bar is not None:
+            bars.append(bar)
+    start, goal = problems.attempt(_pose, m["start"], "start"), problems.attempt(_pose, m["goal"], "goal")
+    entries = m.get("obstacles", []) or []
+    if not isinstance(entries, list):
+        raise GridError(f"obstacles: expected a list, got {entries!r}")
+    parsed = [problems.attempt(_obstacle, entry, f"obstacles[{i}]") for i, entry in enumerate(entries)]
+    problems.raise_any()
     if not bars:
         raise GridError("bars: the grid has no bars (give 'lattice' or 'bars')")
     seen: set[int] = set()
@@ -350,26 +397,14 @@ def _parse_grid(data: Any) -> RebarGrid:
             raise GridError(f"bar {bar.id}: start equals end {tuple(float(x) for x in bar.start)} (zero length)")
 
     obstacles: list[Obstacle] = []
-    entries = m.get("obstacles", []) or []
-    if not isinstance(entries, list):
-        raise GridError(f"obstacles: expected a list, got {entries!r}")
-    for i, entry in enumerate(entries):
-        where = f"obstacles[{i}]"
-        o = _check_keys(entry, where, _OBSTACLE_KEYS, {"id", "center", "size"})
-        size = _vector(o["size"], f"{where}.size")
-        for k, s in enumerate(size):
-            if s <= 0.0:
-                raise GridError(f"{where}.size[{k}]: must be positive, got {s}")
-        obstacle = Obstacle(_integer(o["id"], f"{where}.id"), _vector(o["center"], f"{where}.center"), size,
-                            _number(o.get("yaw", 0.0), f"{where}.yaw"))
+    for i, obstacle in enumerate(parsed):
         if any(existing.id == obstacle.id for existing in obstacles):
-            raise GridError(f"{where}.id: duplicate obstacle id {obstacle.id}")
+            raise GridError(f"obstacles[{i}].id: duplicate obstacle id {obstacle.id}")
         obstacles.append(obstacle)
 
     grid = RebarGrid(
-        name=m["name"], bars=tuple(bars), obstacles=tuple(obstacles),
-        start=_pose(m["start"], "start"), goal=_pose(m["goal"], "goal"),
-        frame_id=frame_id, bar_diameter_m=diameter,
+        name=m["name"], bars=tuple(bars), obstacles=tuple(obstacles), start=start, goal=goal,
+        frame_id=m.get("frame_id", "map"), bar_diameter_m=diameter,
     )
     lo, hi = grid.extent()
     for key, pose in (("start", grid.start), ("goal", grid.goal)):
