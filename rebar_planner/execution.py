@@ -51,6 +51,10 @@ class ExecutionError(RuntimeError):
     """A part of the execution failed; the message names the part and the reason."""
 
 
+class ServiceRefused(ExecutionError):
+    """A Trigger service answered, with success false (the node is up but cannot do it now)."""
+
+
 @dataclass(frozen=True)
 class ExecutionParameters:
     """How the run in the simulator is staged and judged (times in sim seconds unless named wall)."""
@@ -319,7 +323,7 @@ def _trigger(harness: Harness, service: str, timeout_s: float) -> str:
     except HarnessError as exc:
         raise ExecutionError(f"{service}: {exc}") from None
     if not response.success:
-        raise ExecutionError(f"{service} refused: {response.message}")
+        raise ServiceRefused(f"{service} refused: {response.message}")
     return response.message
 
 
@@ -346,8 +350,8 @@ def _reset_sim(harness: Harness, timeout_s: float) -> str:
     while True:
         try:
             return _trigger(harness, SIM_RESET_SERVICE, timeout_s)
-        except ExecutionError as exc:
-            if "refused" not in str(exc) or time.monotonic() > deadline:
+        except ServiceRefused:  # up, but without the latched grid yet; any other error is final
+            if time.monotonic() > deadline:
                 raise
             retry_at = time.monotonic() + 0.2
             harness.spin_until(lambda at=retry_at: time.monotonic() > at, 5.0, "a retry of the sim reset")

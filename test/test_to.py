@@ -454,3 +454,20 @@ def test_a_landing_blocked_in_x_des_moves_to_a_free_point_of_its_bar(robot, grid
     report = check_transition(robot, blocked, source, destination, result.trajectory, result.landing_coparameter,
                               p.friction_coefficient)
     assert report.ok, report.failures
+
+
+def test_an_infeasible_nlp_is_told_by_the_solvers_return_code():
+    """Issue #17: INFEASIBLE against SOLVER_FAILURE is decided on ipopt's (or casadi's unified) return code."""
+    import casadi as cs
+
+    from rebar_planner.core.to.nlp_solvers import reports_infeasible
+
+    x = cs.SX.sym("x", 2)
+    nlp = {"x": x, "f": cs.sumsqr(x), "g": cs.vertcat(x[0] + x[1], x[0] + x[1])}
+    solver = cs.nlpsol("infeasible", "ipopt", nlp, {"print_time": False, "ipopt.print_level": 0})
+    solver(x0=[0.0, 0.0], lbg=[1.0, -cs.inf], ubg=[cs.inf, 0.0])  # x0 + x1 >= 1 and <= 0
+    assert reports_infeasible(solver.stats()), solver.stats()["return_status"]
+    solver(x0=[0.0, 0.0], lbg=[1.0, -cs.inf], ubg=[cs.inf, 2.0])
+    assert not reports_infeasible(solver.stats()), solver.stats()["return_status"]
+    assert reports_infeasible({"return_status": "x", "unified_return_status": "SOLVER_RET_INFEASIBLE"})
+    assert not reports_infeasible({"return_status": "Maximum_Iterations_Exceeded"})

@@ -259,7 +259,7 @@ class LocomotionController:
             self._last_mpc_s = now_s
         solution = self.wbc.solve(q, v, ref, self._mpc.forces, ref.contact)
         command = solution.command
-        solved = solution.status == "PROXQP_SOLVED"
+        solved = solution.solved
         if solved:
             self._last_good_effort = command.effort.copy()
         else:  # keep the last feasible torques and hold the reference joints until the QP recovers

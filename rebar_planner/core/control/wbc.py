@@ -157,9 +157,14 @@ class WbcSolution:
     command: JointCommand
     joint_accelerations: np.ndarray  # (nv,)
     contact_forces: np.ndarray  # (4, 3) N
-    status: str
+    status: str  # proxsuite's status name of the worst level (SOLVED), or CONTACTS_INFEASIBLE; for logs
     contact_slack: np.ndarray = field(default_factory=lambda: np.zeros((4, 3)))  # m/s^2, stance feet's slack
     qp_levels: tuple[int, ...] = ()  # the levels solved by a proxsuite QP (weighted: (1,), its one QP)
+
+    @property
+    def solved(self) -> bool:
+        """The torques are a solution of every level (the controller falls back otherwise)."""
+        return self.status == SOLVED
 
 
 @dataclass(frozen=True)

@@ -25,12 +25,24 @@ class NlpOutcome:
     """What one NLP solve returned."""
 
     converged: bool
-    status: str
+    status: str  # the solver's return code, for messages
     w: np.ndarray
     cost: float
     iterations: int
     lam_x: np.ndarray | None = None
     lam_g: np.ndarray | None = None
+    infeasible: bool = False  # the solver proved the problem (locally) infeasible: no other attempt helps
+
+
+# Return codes by which a solver reports a (locally) infeasible problem: ipopt's own code, casadi's unified one.
+INFEASIBLE_RETURN_STATUSES = frozenset({"Infeasible_Problem_Detected"})
+INFEASIBLE_UNIFIED_STATUS = "SOLVER_RET_INFEASIBLE"
+
+
+def reports_infeasible(stats: dict) -> bool:
+    """Whether a casadi solver's ``stats()`` say the problem is infeasible, by its return code (never message text)."""
+    return (stats.get("return_status") in INFEASIBLE_RETURN_STATUSES
+            or stats.get("unified_return_status") == INFEASIBLE_UNIFIED_STATUS)
 
 
 class NlpSolvers:
@@ -121,4 +133,4 @@ class NlpSolvers:
         stats = solver.stats()
         return NlpOutcome(bool(stats.get("success", False)), str(stats.get("return_status", "")),
                           np.array(sol["x"]).ravel(), float(sol["f"]), int(stats.get("iter_count", 0)),
-                          np.array(sol["lam_x"]).ravel(), np.array(sol["lam_g"]).ravel())
+                          np.array(sol["lam_x"]).ravel(), np.array(sol["lam_g"]).ravel(), reports_infeasible(stats))

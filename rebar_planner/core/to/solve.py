@@ -225,7 +225,7 @@ class TransitionSolver:
             if desired.success is False:
                 return self._failure(INFEASIBLE, f"contact projection failed: {desired.message}", started, method,
                                      geometry.landing_bar_id)
-            if outcome.converged or "infeasib" in outcome.status.lower():
+            if outcome.converged or outcome.infeasible:
                 break
         result = self._result(outcome, desired, geometry, stance_ids, swing_id, iterations, started, method)
         self._remember(key, result)
@@ -346,7 +346,7 @@ class TransitionSolver:
         elapsed = time.perf_counter() - started
         if outcome is None or not outcome.converged:
             reason = outcome.status if outcome is not None else "not run"
-            status = INFEASIBLE if "infeasib" in reason.lower() else SOLVER_FAILURE
+            status = INFEASIBLE if outcome is not None and outcome.infeasible else SOLVER_FAILURE
             return TransitionResult(False, status, math.inf, float("nan"), None, None, iterations, elapsed,
                                     f"{method} did not converge ({reason}) after {iterations} iterations", method,
                                     geometry.landing_bar_id)
