@@ -17,3 +17,5 @@
     transition_retry_backoff_max_s: 2.0 # s, the waits double up to this
     service_queue_depth: 1000     # requests (and answers) /plan and /accumulate_experience keep: a burst is not dropped
     input_timeout: 10.0           # s a request waits for a grid or torso path still on its way
+    experience_db_max_mb: 0.0     # MB the experience store may grow to (0: no cap); a trial beyond it fails as on a
+                                  # full disk: answered STORE_ERROR (or the action aborted), nothing of it kept

@@ -9,6 +9,7 @@
     mpc_period_s: 0.01
     wbc_period_s: 0.002
     state_timeout_s: 0.02
+    state_timeout_wall_s: 1.0     # wall s without a state: safe stop (STATE_STALE) also when sim time stops with the sim
     safe_stop_kp: 0.0
     safe_stop_kd: 2.0
     stand_up_s: 1.0

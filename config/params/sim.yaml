@@ -37,3 +37,6 @@
     base_inertia_scale: 1.0       # and its rotational inertia times this
     payload_kg: 0.0               # a point mass welded to the trunk (no collision), unknown to the controller
     payload_position_m: [0.0, 0.0, 0.0]   # where, in the trunk frame; write floats (0.1, not 0): a double array
+    command_timeout_s: 0.1        # sim s: once commanded, no new joint command for this long (a dead controller)
+                                  # puts the joint drivers on damping only; 0: off (lockstep steps only on commands)
+    command_timeout_kd_n_m_s_rad: 2.0   # that damping, no stiffness, no feed-forward effort

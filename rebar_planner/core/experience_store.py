@@ -14,6 +14,12 @@ that was committed.
 A store is thread-safe: writes go through one connection under a lock, reads through a
 read-only connection of the reading thread's own, so that lookups run concurrently with each
 other and with a writer (WAL lets readers see the last commit while a transaction is open).
+
+A write that the disk refuses (a read-only file or directory, a full disk, an I/O error) raises
+``ExperienceStoreWriteError`` naming the store and the reason, and leaves nothing of it behind:
+its transaction is rolled back whole. A store whose file can be read but not written opens
+read-only: lookups work, every write raises. ``max_size_bytes`` caps the file (SQLite's
+``max_page_count``): a write beyond it fails as a full disk does (SQLITE_FULL).
 """
 
 from __future__ import annotations
@@ -85,6 +91,30 @@ class ExperienceStoreError(RuntimeError):
     """The experience database cannot be used (wrong schema version, malformed import)."""
 
 
+class ExperienceStoreWriteError(ExperienceStoreError):
+    """A write was refused by the disk (read-only, full, I/O error); nothing of it was committed."""
+
+
+# SQLite's primary result codes for a write the file system refuses, and how an error message names them.
+_WRITE_FAILURES = {"SQLITE_FULL": "disk full", "SQLITE_READONLY": "read-only", "SQLITE_CANTOPEN": "cannot open",
+                   "SQLITE_IOERR": "I/O error", "SQLITE_BUSY": "locked by another writer",
+                   "SQLITE_PERM": "permission denied"}
+
+
+def write_failure(exc: sqlite3.Error) -> str | None:
+    """What kind of refused write ``exc`` is ('disk full', 'read-only', ...), or None for any other error."""
+    name = getattr(exc, "sqlite_errorname", "") or ""
+    for code, reason in _WRITE_FAILURES.items():
+        if name == code or name.startswith(code + "_"):
+            return reason
+    text = str(exc).lower()  # Python < 3.11 has no sqlite_errorname
+    for needle, reason in (("disk is full", "disk full"), ("readonly", "read-only"), ("unable to open", "cannot open"),
+                           ("disk i/o", "I/O error")):
+        if needle in text:
+            return reason
+    return None
+
+
 class TrialExistsError(ExperienceStoreError):
     """A trial with this robot, grid, run and index is already committed."""
 
@@ -141,27 +171,70 @@ class StoredPlan:
 class ExperienceStore:
     """An SQLite experience database (WAL mode); use as a context manager or call ``close()``."""
 
-    def __init__(self, path: str | Path, synchronous: str = "FULL", busy_timeout_s: float = 10.0) -> None:
+    def __init__(self, path: str | Path, synchronous: str = "FULL", busy_timeout_s: float = 10.0,
+                 max_size_bytes: int = 0) -> None:
         if synchronous.upper() not in ("NORMAL", "FULL", "EXTRA"):
             raise ValueError(f"synchronous must be NORMAL, FULL or EXTRA, got {synchronous!r}")
+        if max_size_bytes < 0:
+            raise ValueError(f"max_size_bytes must be >= 0 (0: no cap), got {max_size_bytes}")
         self.path = Path(path)
         self._busy_timeout_s = busy_timeout_s
-        # The writer: one connection, shared by the caller's threads (a ROS executor's, say) under a lock.
-        self._db = sqlite3.connect(self.path, timeout=busy_timeout_s, isolation_level=None, check_same_thread=False)
-        self._lock = threading.RLock()
         # The readers: one read-only connection per reading thread, opened on its first read.
         self._local = threading.local()
         self._readers: list[sqlite3.Connection] = []
         self._readers_lock = threading.Lock()
         self._closed = False
+        self._lock = threading.RLock()
+        self._reader_options = "mode=ro"
+        self.read_only_reason: str | None = None  # why the store opened read-only (None: writable)
+        # The writer: one connection, shared by the caller's threads (a ROS executor's, say) under a lock.
+        self._db: sqlite3.Connection | None = None
         try:
+            self._db = sqlite3.connect(self.path, timeout=busy_timeout_s, isolation_level=None,
+                                       check_same_thread=False)
             self._db.execute("PRAGMA journal_mode=WAL")
             self._db.execute(f"PRAGMA synchronous={synchronous.upper()}")
             self._db.execute("PRAGMA foreign_keys=ON")
             self._migrate()
+        except (sqlite3.OperationalError, ExperienceStoreWriteError) as exc:
+            if self._db is not None:
+                self._db.close()
+                self._db = None
+            reason = write_failure(exc) if isinstance(exc, sqlite3.Error) else str(exc)
+            if reason is None or not self.path.is_file():
+                raise ExperienceStoreError(f"experience store {self.path}: cannot open it ({exc})") from None
+            self._open_read_only(f"{reason}: {exc}")
         except BaseException:
-            self._db.close()
+            if self._db is not None:
+                self._db.close()
             raise
+        if max_size_bytes and self._db is not None:
+            page_size = int(self._db.execute("PRAGMA page_size").fetchone()[0])
+            self._db.execute(f"PRAGMA max_page_count={max(1, max_size_bytes // page_size)}")
+
+    def _open_read_only(self, reason: str) -> None:
+        """Serve reads only: the file (or its directory) cannot be written. A read-only directory cannot hold
+        WAL's -shm file, so the readers open the file as immutable then (nobody can write it either)."""
+        self.read_only_reason = reason
+        try:
+            self._reader().execute("SELECT 1 FROM meta").fetchall()
+        except sqlite3.OperationalError:
+            self._close_readers()
+            self._local = threading.local()
+            self._reader_options = "mode=ro&immutable=1"
+        try:
+            version = self.schema_version
+        except sqlite3.Error as exc:
+            raise ExperienceStoreError(f"experience store {self.path}: read-only ({reason}) and unreadable: "
+                                       f"{exc}") from None
+        if version > SCHEMA_VERSION:
+            raise ExperienceStoreError(f"{self.path}: schema version {version} is newer than this program's "
+                                       f"{SCHEMA_VERSION}")
+
+    @property
+    def writable(self) -> bool:
+        """Whether the store opened for writing (a write may still fail: a full disk)."""
+        return self._db is not None
 
     def __enter__(self) -> ExperienceStore:
         return self
@@ -173,25 +246,45 @@ class ExperienceStore:
         """Close the writer and every thread's reader."""
         with self._readers_lock:
             self._closed = True
+        self._close_readers()
+        if self._db is not None:
+            self._db.close()
+
+    def _close_readers(self) -> None:
+        with self._readers_lock:
             readers, self._readers = self._readers, []
         for reader in readers:
             reader.close()
-        self._db.close()
 
     @contextmanager
     def _transaction(self, mode: str = "IMMEDIATE") -> Iterator[sqlite3.Connection]:
-        """One transaction: IMMEDIATE takes the write lock at once; DEFERRED gives a read snapshot."""
+        """One transaction: IMMEDIATE takes the write lock at once; DEFERRED gives a read snapshot.
+
+        A write the disk refuses raises ExperienceStoreWriteError, after the whole transaction is rolled back
+        (SQLite may have rolled it back itself: a full disk does).
+        """
+        if self._db is None:
+            raise ExperienceStoreWriteError(f"experience store {self.path} is read-only ({self.read_only_reason}): "
+                                            f"nothing was written")
         with self._lock:
-            self._db.execute(f"BEGIN {mode}")
-            self._local.in_transaction = True
             try:
-                yield self._db
-            except BaseException:
-                self._db.execute("ROLLBACK")
-                raise
-            finally:
-                self._local.in_transaction = False
-            self._db.execute("COMMIT")
+                self._db.execute(f"BEGIN {mode}")
+                self._local.in_transaction = True
+                try:
+                    yield self._db
+                    self._db.execute("COMMIT")
+                except BaseException:
+                    if self._db.in_transaction:
+                        self._db.execute("ROLLBACK")
+                    raise
+                finally:
+                    self._local.in_transaction = False
+            except sqlite3.OperationalError as exc:
+                reason = write_failure(exc)
+                if reason is None:
+                    raise
+                raise ExperienceStoreWriteError(f"experience store {self.path}: write failed ({reason}: {exc}); "
+                                                f"nothing of it was committed") from None
 
     def _query(self, sql: str, parameters: tuple = ()) -> list[tuple]:
         """Rows of a read: in this thread's open transaction if there is one, else on its read-only connection."""
@@ -203,7 +296,7 @@ class ExperienceStore:
         """This thread's read-only connection (WAL: it never waits for the writer, nor the writer for it)."""
         reader = getattr(self._local, "reader", None)
         if reader is None:
-            uri = f"{self.path.resolve().as_uri()}?mode=ro"
+            uri = f"{self.path.resolve().as_uri()}?{self._reader_options}"
             reader = sqlite3.connect(uri, uri=True, timeout=self._busy_timeout_s, isolation_level=None,
                                      check_same_thread=False)
             with self._readers_lock:

@@ -21,6 +21,7 @@ class PlanStatus(enum.IntEnum):
     INVALID_REQUEST = 5  # non-finite or negative numbers, a pose off the mat
     NO_GRID = 6  # no grid (or no torso path) received yet
     BUSY = 7  # another planning job (an accumulation or a re-plan) is running: retry later
+    STORE_ERROR = 8  # the experience store refused the trial's write (read-only, disk full): nothing was kept
 
     @classmethod
     def of(cls, value: int) -> PlanStatus:

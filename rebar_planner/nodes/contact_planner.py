@@ -46,7 +46,7 @@ from rebar_planner.core.accumulate import (
     TrialRecord,
 )
 from rebar_planner.core.experience import ExperienceParameters
-from rebar_planner.core.experience_store import ExperienceKey, ExperienceStore
+from rebar_planner.core.experience_store import ExperienceKey, ExperienceStore, ExperienceStoreWriteError
 from rebar_planner.core.grid import GridError, Pose2D, RebarGrid
 from rebar_planner.core.modes import Foothold, stance_footholds
 from rebar_planner.core.planning import (
@@ -140,6 +140,7 @@ class ContactPlannerNode(Node):
         p("transition_retry_backoff_max_s", RETRY_BACKOFF_MAX_S)  # the waits double up to this
         p("service_queue_depth", SERVICE_QUEUE_DEPTH)  # requests (and answers) /plan and the action keep
         p("input_timeout", 10.0)  # s a request waits for a grid or torso path still on its way
+        p("experience_db_max_mb", 0.0)  # MB the store may grow to (0: no cap); beyond: a trial fails as on a full disk
         value = lambda name: self.get_parameter(name).value  # noqa: E731
 
         self.robot = RobotModel.from_yaml(value("robot_file") or None)
@@ -153,7 +154,11 @@ class ContactPlannerNode(Node):
         self.cost_max = AccumulateParameters.from_yaml(experience_file).cost_max  # J_max
         db = Path(value("experience_db")).expanduser() if value("experience_db") else default_experience_db()
         db.parent.mkdir(parents=True, exist_ok=True)
-        self.store = ExperienceStore(db)  # thread-safe: lookups read on their own read-only connections
+        max_bytes = int(value("experience_db_max_mb") * 1e6)
+        self.store = ExperienceStore(db, max_size_bytes=max_bytes)  # thread-safe: lookups read on their own connections
+        if not self.store.writable:
+            self.get_logger().error(f"experience store {db} is read-only ({self.store.read_only_reason}): stored "
+                                    f"plans are served, every trial fails")
         queue = service_qos(value("service_queue_depth"))
         self.pool = TransitionClientPool(self, value("server_discovery_timeout"), value("transition_timeout"),
                                          value("solver"), value("transition_retry_backoff_s"),
@@ -325,6 +330,10 @@ class ContactPlannerNode(Node):
         except (NoTransitionServer, StartStateError) as exc:
             goal_handle.abort()
             result.message = str(exc)
+        except ExperienceStoreWriteError as exc:  # the trial that could not be kept is not counted
+            goal_handle.abort()
+            result.message = f"trial not recorded: {exc}"
+            self.get_logger().error(result.message)
         finally:
             self._job_lock.release()
         self.get_logger().info(f"accumulation: {result.message}")
@@ -472,6 +481,9 @@ class ContactPlannerNode(Node):
                     return _failed(response, PlanStatus.TIMEOUT, f"no plan within {budget:.0f} s: {last}")
         except (NoTransitionServer, StartStateError) as exc:
             return _failed(response, PlanStatus.SOLVER_FAILURE, str(exc))
+        except ExperienceStoreWriteError as exc:
+            self.get_logger().error(f"plan: trial not recorded: {exc}")
+            return _failed(response, PlanStatus.STORE_ERROR, f"trial not recorded: {exc}")
         return _failed(response, PlanStatus.SOLVER_FAILURE, last)
 
     def _request_planner(self, request: PlanTraversal.Request, grid: RebarGrid) -> GridPlanner:

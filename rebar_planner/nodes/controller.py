@@ -5,7 +5,8 @@ three messages with one stamp) is fused and answered with one ``/joint_command``
 ``step`` is the state's control step, so a lockstep simulator can advance. The MPC runs
 when 10 ms (parameter) of node time have passed, the WBC on every state. A watchdog timer
 on the node clock (sim time with ``use_sim_time``) enters the safe stop (zero feed-forward,
-joint damping) when no state arrived for ``state_timeout_s``; the core enters it too when the
+joint damping) when no state arrived for ``state_timeout_s``, and a second one on the wall clock when none
+arrived for ``state_timeout_wall_s`` (a killed sim stops sim time too); the core enters it too when the
 estimated base has fallen. Services ``stand`` and ``stop`` (std_srvs/Trigger); action
 ``execute_trajectory`` (rebar_msgs_py/ExecuteTrajectory) tracks a whole-body reference, reports the
 base position error as feedback, and ends with a typed ``code`` (core/control/outcome.py StopCode):
@@ -26,6 +27,7 @@ import time
 import numpy as np
 from nav_msgs.msg import Odometry
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.task import Future
 from rebar_msgs_py.action import ExecuteTrajectory
@@ -146,6 +148,9 @@ class ControllerNode(Node):
         self._action = ActionServer(self, ExecuteTrajectory, "execute_trajectory", self._execute,
                                     goal_callback=self._on_goal, cancel_callback=lambda _: CancelResponse.ACCEPT)
         self.create_timer(params.state_timeout_s / 4.0, self._watchdog)
+        self._last_state_wall_s = time.monotonic()  # of the newest complete state, new or re-sent
+        self.create_timer(params.state_timeout_wall_s / 4.0, self._wall_watchdog, clock=Clock(
+            clock_type=ClockType.STEADY_TIME))
         DiagnosticsPublisher(self, self._diagnostics)
         self._tf_period_s = float(self.get_parameter("tf_period_s").value)
         self._tf = RobotTfPublisher(self, self.robot, self.get_parameter("world_frame").value) \
@@ -176,6 +181,7 @@ class ControllerNode(Node):
         if len(stamps) != 1:
             return
         stamp = stamps.pop()
+        self._last_state_wall_s = time.monotonic()
         if stamp == self._last_stamp:  # a re-sent state (lockstep): answer it again, in the current mode
             self._publish(self.controller.tick(stamp).command, stamp)
             return
@@ -236,6 +242,24 @@ class ControllerNode(Node):
             self._publish(result.command, now)
             self._finish_goal(self.controller.stop_code or StopCode.UNKNOWN, self.controller.stop_reason)
 
+    def _wall_watchdog(self) -> None:
+        """The safe stop when no state came for ``state_timeout_wall_s`` wall seconds (sim time may have stopped)."""
+        silent_s = time.monotonic() - self._last_state_wall_s
+        if not (self.controller.follows_reference and silent_s > self.controller.p.state_timeout_wall_s):
+            return
+        self.controller.stop(f"state stale: none for {silent_s:.2f} s of wall time (the sim's clock stopped too)",
+                             StopCode.STATE_STALE)
+        self._watchdog_trips += 1
+        self._log_stop()
+        if self._last_stamp is not None:
+            self._publish(self.controller.tick(self._last_stamp).command, self._last_stamp)
+        self._finish_goal(StopCode.STATE_STALE, self.controller.stop_reason)
+
+    def _restart_watchdogs(self) -> None:
+        """Count state age from now on both clocks: after work that blocked the state callbacks."""
+        self.controller.restart_watchdog(self.now_s())
+        self._last_state_wall_s = time.monotonic()
+
     # ------------------------------------------------------------------ services and the action
     def _on_stand(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
         if self._last_stamp is None:
@@ -243,7 +267,7 @@ class ControllerNode(Node):
             return response
         self._finish_goal(StopCode.PREEMPTED, "preempted by stand")
         self.controller.stand(self._last_stamp)
-        self.controller.restart_watchdog(self.now_s())  # building the reference blocked the state callbacks
+        self._restart_watchdogs()  # building the reference blocked the state callbacks
         response.success, response.message = True, "standing up over the current footholds"
         return response
 
@@ -282,7 +306,7 @@ class ControllerNode(Node):
         self._qp_failures = 0
         self._goal_done = Future()
         self.controller.execute(reference, self._last_stamp)
-        self.controller.restart_watchdog(self.now_s())
+        self._restart_watchdogs()
         await self._goal_done
         result = self._goal_result
         if goal_handle.is_cancel_requested:

@@ -20,7 +20,9 @@ the base) and ``~/slip`` (std_msgs/Float64MultiArray ``[leg_index, duration_s, f
 sliding friction of that foot, robot leg order, times ``friction_scale`` in [0, 1] for ``duration_s``
 from now, then restored; a reset restores it too). A malformed push or slip is logged and ignored.
 ``/diagnostics`` once a second (wall): steps, the real-time factor reached, late steps and steps
-without a fresh command.
+without a fresh command. The joint drivers' command watchdog (``command_timeout_s`` of sim time
+without a new command, once one came: a dead controller) puts them on damping only; the
+diagnostics then say so (ERROR, ``command_timed_out``, when), and so do the published efforts.
 """
 
 from __future__ import annotations
@@ -44,7 +46,7 @@ from rebar_planner.core.control.reference import bar_stance_footholds, stance_co
 from rebar_planner.core.robot import RobotModel
 from rebar_planner.core.sim import JointCommand, RebarSim, SensorReading, SimParameters
 from rebar_planner.nodes.conversions import MessageError, grid_from_msg, ros_parameter_default, stamp_msg
-from rebar_planner.nodes.diagnostics import OK, WARN, DiagnosticsPublisher, diagnostic_status
+from rebar_planner.nodes.diagnostics import ERROR, OK, WARN, DiagnosticsPublisher, diagnostic_status
 from rebar_planner.nodes.qos import LATCHED, RELIABLE, SENSOR
 from rebar_planner.nodes.spin import run_node
 
@@ -227,8 +229,12 @@ class SimNode(Node):
             self.stale_command_steps += 1
 
     def _step(self) -> None:
+        timeouts = self.sim.command_timeouts
         self.sim.advance()
         self.steps += 1
+        if self.sim.command_timeouts != timeouts:
+            self.get_logger().error(f"no joint command for {self.params.command_timeout_s} s of sim time: joint "
+                                    f"drivers on damping only at t = {self.sim.command_timed_out_at_s:.3f} s")
         self._publish_state()
 
     def _republish(self) -> None:
@@ -328,10 +334,18 @@ class SimNode(Node):
         missed = self.late_steps + self.stale_command_steps
         level = WARN if missed and not self.lockstep else OK
         message = "lockstep" if self.lockstep else f"real time, {missed} missed steps"
+        sim = self.sim
+        timed_out = sim is not None and sim.command_timed_out
+        if timed_out:
+            level, message = ERROR, f"{message}; no joint command since t = {sim.command_set_s:.3f} s: damping only"
         return [diagnostic_status(self, "simulation", level, message, {
             "lockstep": self.lockstep, "steps": self.steps, "sim_time_s": sim_s, "real_time_factor": factor,
             "late_steps": self.late_steps, "stale_command_steps": self.stale_command_steps,
-            "control_period_s": self.params.control_period_s})]
+            "control_period_s": self.params.control_period_s, "command_timed_out": timed_out,
+            "command_timed_out_at_s": sim.command_timed_out_at_s if timed_out else float("nan"),
+            "last_command_at_s": sim.command_set_s if sim is not None and sim.command_set_s is not None
+            else float("nan"), "command_timeouts": sim.command_timeouts if sim is not None else 0,
+            "command_timeout_s": self.params.command_timeout_s})]
 
 
 def main(args: list[str] | None = None) -> None:

@@ -62,6 +62,9 @@ class ControllerParameters:
     mpc_period_s: float = 0.01  # 100 Hz
     wbc_period_s: float = 0.002  # 500 Hz
     state_timeout_s: float = 0.02  # watchdog: older state triggers the safe stop
+    # The node's second watchdog, on the wall clock: on sim time the clock stops with the sim (a killed sim sends
+    # neither state nor /clock), so no state for this many wall seconds triggers the same safe stop (STATE_STALE).
+    state_timeout_wall_s: float = 1.0
     safe_stop_kp: float = 0.0  # N m/rad toward the last measured joints (0: damping only)
     safe_stop_kd: float = 2.0  # N m s/rad
     stand_up_s: float = 1.0

@@ -70,6 +70,11 @@ class SimParameters:
     base_inertia_scale: float = 1.0
     payload_kg: float = 0.0
     payload_position_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    # Command watchdog of the joint drivers: once a controller has commanded, no new command for this much sim
+    # time (a controller that died) switches them to damping only, command_timeout_kd_n_m_s_rad with no stiffness
+    # and no feed-forward effort, until the next command; 0: off. A lockstep sim only steps on commands.
+    command_timeout_s: float = 0.1
+    command_timeout_kd_n_m_s_rad: float = 2.0
 
     def __post_init__(self) -> None:
         """Refuse settings MuJoCo or the joint driver cannot honour; lists (YAML, ROS) become tuples."""
@@ -111,6 +116,11 @@ class SimParameters:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"{name} must be a finite number > 0, got {value}")
+        if not (math.isfinite(self.command_timeout_s) and self.command_timeout_s >= 0.0):
+            raise ValueError(f"command_timeout_s must be a finite number >= 0 (0: off), got {self.command_timeout_s}")
+        if not (math.isfinite(self.command_timeout_kd_n_m_s_rad) and self.command_timeout_kd_n_m_s_rad >= 0.0):
+            raise ValueError(f"command_timeout_kd_n_m_s_rad must be a finite number >= 0, got "
+                             f"{self.command_timeout_kd_n_m_s_rad}")
         if not (math.isfinite(self.payload_kg) and self.payload_kg >= 0.0):
             raise ValueError(f"payload_kg must be a finite number >= 0, got {self.payload_kg}")
 

@@ -14,7 +14,7 @@ Configurations use pinocchio's convention (quaternion x y z w, base twist in the
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from numbers import Integral
 
 import mujoco
@@ -105,6 +105,9 @@ class RebarSim:
         self.command = JointCommand.zero(robot.nj)  # the one in effect now
         self._pending: deque[tuple[float, JointCommand]] = deque()  # (sim time it takes effect s, command), FIFO
         self._applied = np.zeros(robot.nj)
+        self._command_set_s: float | None = None  # sim time of the newest set_command since the reset
+        self.command_timed_out_at_s: float | None = None  # when the command watchdog last switched to damping
+        self.command_timeouts = 0  # times it did
         self._push_force = np.zeros(3)
         self._push_until_s = -np.inf
         self._slips: dict[int, tuple[float, _GeomContact]] = {}  # leg -> (sim time it ends s, the foot's own)
@@ -133,6 +136,7 @@ class RebarSim:
         self.data.qvel[self.index.dof_of_joint] = v[6:]
         self.command = JointCommand.zero(self.robot.nj)
         self._pending.clear()
+        self._command_set_s, self.command_timed_out_at_s = None, None
         self._push_until_s = -np.inf
         self._end_slips(everything=True)
         mujoco.mj_forward(self.model, self.data)
@@ -143,10 +147,33 @@ class RebarSim:
             value = np.asarray(getattr(command, name), dtype=float)
             if value.shape != (self.robot.nj,) or not np.all(np.isfinite(value)):
                 raise ValueError(f"joint command {name}: expected {self.robot.nj} finite values, got {value}")
+        self._command_set_s, self.command_timed_out_at_s = self.time_s, None
         if self.params.latency_steps == 0:
             self.command = command
         else:
             self._pending.append((self.time_s + self.params.latency_s, command))
+
+    @property
+    def command_set_s(self) -> float | None:
+        """Sim time the newest command arrived since the reset (None: none yet)."""
+        return self._command_set_s
+
+    @property
+    def command_timed_out(self) -> bool:
+        """Whether the joint drivers are on the watchdog's damping (no command for ``command_timeout_s``)."""
+        return self.command_timed_out_at_s is not None
+
+    def _watch_command(self) -> None:
+        """Switch to damping only once the newest command is older than ``command_timeout_s`` (sim time)."""
+        timeout_s = self.params.command_timeout_s
+        if timeout_s <= 0.0 or self._command_set_s is None or self.command_timed_out:
+            return
+        if self.time_s - self._command_set_s > timeout_s + 0.5 * self.params.timestep_s:
+            nj = self.robot.nj
+            self.command = replace(JointCommand.zero(nj), kd=np.full(nj, self.params.command_timeout_kd_n_m_s_rad))
+            self._pending.clear()
+            self.command_timed_out_at_s = self.time_s
+            self.command_timeouts += 1
 
     def _take_due_command(self) -> None:
         """Make the newest pending command whose time has come the one in effect (half a step of float slack)."""
@@ -236,6 +263,7 @@ class RebarSim:
     def step(self) -> None:
         """One physics step with the held command re-evaluated on the current joint state."""
         self._take_due_command()
+        self._watch_command()
         self._end_slips()
         q = self.data.qpos[self.index.qpos_of_joint]
         dq = self.data.qvel[self.index.dof_of_joint]
