@@ -96,7 +96,10 @@ def executing(h, odom: Log, joints: Log, hold_s: float):
     h.spin_until(sent.done, 30.0, "the goal to be answered")
     handle = sent.result()
     assert handle.accepted
-    h.spin_until(lambda: feedback and feedback[-1].time_from_start > 0.1, 120.0, "feedback of the goal")
+    done = handle.get_result_async()
+    h.spin_until(lambda: done.done() or (feedback and feedback[-1].time_from_start > 0.1), 120.0,
+                 "feedback of the goal")
+    assert not done.done(), f"the goal ended before the fault: {done.result().result.message}"
     return handle
 
 

@@ -190,8 +190,13 @@ class ContactPlannerNode(Node):
     # ------------------------------------------------------------------ inputs
 
     def _on_grid(self, msg: RebarGridMsg) -> None:
+        """A new grid replaces the planner; the same grid again (a restarted grid_map) keeps it and its torso path."""
         try:
             grid = grid_from_msg(msg)
+            with self._state_lock:
+                if self._grid is not None and self._grid.fingerprint() == grid.fingerprint():
+                    self.get_logger().info(f"grid '{grid.name}' again (unchanged): the mode graph is kept")
+                    return
             planner = GridPlanner(grid, self.robot, self.search_params, self.reachability)
         except (GridError, MessageError, ValueError) as exc:
             self.get_logger().error(f"ignoring grid '{msg.name}': {exc}")

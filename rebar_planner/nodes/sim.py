@@ -1,6 +1,7 @@
 """sim node: the MuJoCo simulator of the robot on the rebar grid (DESIGN section 1).
 
-Subscribes ``/rebar_grid`` (latched; the world is built when it arrives) and
+Subscribes ``/rebar_grid`` (latched; the world is built when a grid arrives, and kept, robot and time, when
+the same grid arrives again from a restarted grid_map) and
 ``/joint_command`` (rebar_msgs_py/JointCommand). Publishes ``/clock``, ``/joint_states``,
 ``/imu`` and ``/odom`` (motion-capture-like base pose and twist, twist in the base frame).
 Lockstep mode: the world advances one control period only when the command for the
@@ -180,8 +181,12 @@ class SimNode(Node):
         return round(self.sim.time_s / self.params.control_period_s) if self.sim else 0
 
     def _on_grid(self, msg: RebarGridMsg) -> None:
+        """Build the world from a new grid; the grid it already has again (a restarted grid_map) changes nothing."""
         try:
             grid = grid_from_msg(msg)
+            if self.sim is not None and grid.fingerprint() == self.sim.grid.fingerprint():
+                self.get_logger().info(f"grid '{grid.name}' again (unchanged): the world and the robot are kept")
+                return
             sim = RebarSim(self.robot, grid, self.params)
         except (MessageError, ValueError) as exc:
             self.get_logger().error(f"cannot build the world from the grid: {exc}")
