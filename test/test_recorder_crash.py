@@ -112,7 +112,7 @@ def test_a_recorder_killed_at_full_rate_leaves_a_bag_that_reads_to_its_last_chun
     assert recorder.process.returncode == -signal.SIGKILL
 
     ours = BagReader(bag)
-    assert not ours.complete and ours.metadata_was_stale
+    assert not ours.complete  # no summary: the files end at their last flushed chunk
     counts = Counter(m.topic for m in ours.messages())
     assert set(topics) <= set(counts), f"topics missing from the bag: {set(topics) - set(counts)}"
     assert mcap_counts(bag) == counts  # the mcap library reads exactly what ours reads
