@@ -110,13 +110,14 @@ def test_planners_keep_their_grid_while_grid_map_is_down_and_take_the_new_one(h,
     # Back with the same grid: nothing is rebuilt, the sim's robot and time go on.
     mark = len(clock)
     grid_map = start_grid_map(h, "case1")
-    wait_log(h, sim, "grid 'case1_low_obstacles' again (unchanged)", 1, "the same grid at the sim")
+    h.spin_until(lambda: "again (unchanged)" in sim.log(100_000) or sim.log(100_000).count("world built") > 1,
+                 DELIVERY_WALL_S + 30.0, "the same grid at the sim")
     wait_log(h, planner, "grid 'case1_low_obstacles' again (unchanged)", 1, "the same grid at the planner")
     settled = time.monotonic() + 1.0
     h.spin_until(lambda: time.monotonic() > settled, 5.0, "the sim to step on")
     since = clock[mark - 1:]
     assert all(b >= a for a, b in itertools.pairwise(since)), "sim time went back: the world was rebuilt"
-    assert sim.log(100_000).count("world built from grid") == 1
+    assert sim.log(100_000).count("world built from grid") == 1, "the sim rebuilt its world for the same grid"
     assert lookup(h).success
 
     # Back with another grid: each takes it.
