@@ -84,11 +84,11 @@ class Sampler(threading.Thread):
         self.harness, self.period_s, self.out = harness, period_s, out
         self.samples: list[dict] = []
         self.started = time.monotonic()
-        self._stop = threading.Event()
+        self._done = threading.Event()
 
     def run(self) -> None:
         with self.out.open("w") as f:
-            while not self._stop.is_set():
+            while not self._done.is_set():
                 now = time.monotonic() - self.started
                 for process in list(self.harness.processes):
                     sample = process_sample(process.process.pid)
@@ -98,10 +98,10 @@ class Sampler(threading.Thread):
                     self.samples.append(row)
                     f.write(json.dumps(row) + "\n")
                 f.flush()
-                self._stop.wait(self.period_s)
+                self._done.wait(self.period_s)
 
     def stop(self) -> None:
-        self._stop.set()
+        self._done.set()
         self.join(timeout=self.period_s + 5.0)
 
 
@@ -145,6 +145,8 @@ def one_iteration(harness: Harness, index: int, grid, robot: RobotModel, trials_
             iteration.notes.append(f"accumulation cut at {accumulate_budget_s:.0f} s (what it learned is kept)")
         elif not summary["message"]:
             iteration.failures.append("accumulate: no result message")
+        else:
+            iteration.notes.append(f"accumulation: {summary['message']}")
     response = timed(iteration, "plan", lambda: plan(harness, use_torso_path=True, timeout_s=120.0))
     if response is None:
         return iteration, trials_done

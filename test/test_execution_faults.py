@@ -119,6 +119,8 @@ def test_a_killed_sim_ends_the_goal_state_stale_within_the_wall_watchdog(h):
     assert result.code == ExecuteTrajectory.Result.STATE_STALE, (result.code, result.message)
     assert not result.success and "state stale" in result.message
     assert ended_s <= limit_s, f"the goal ended {ended_s:.2f} s after the kill (limit {limit_s} s)"
+    print(f"sim killed: the goal ended STATE_STALE {ended_s:.2f} s (wall) after the kill "
+          f"(state_timeout_wall_s {CONTROLLER.state_timeout_wall_s} s)")
     h.spin_until(lambda: commands.all and commands.all[-1][0] > killed_at, 10.0, "the safe-stop command")
     settled_at = time.monotonic() + 1.0  # commands sent before the kill may still be on their way (reliable)
     h.spin_until(lambda: time.monotonic() > settled_at, 5.0, "commands in flight")
@@ -174,5 +176,8 @@ def test_a_killed_controller_puts_the_sim_on_damping_within_its_command_timeout(
     assert before and after
     assert np.median(before) > 1.0, before  # N m: the controller was holding the robot up
     assert np.median(after) < 0.3, after  # damping only
+    print(f"controller killed: damping only {timed_out_s - last_command_s:.4f} s (sim) after the last command "
+          f"(command_timeout_s {SIM.command_timeout_s} s); |tau + kd dq| median {np.median(before):.2f} N m before, "
+          f"{np.median(after):.4f} N m after")
     assert sim.alive(), sim.log()
     assert "joint drivers on damping only" in sim.log()
