@@ -76,11 +76,16 @@ def start(h, lockstep: bool):
     return sim, controller
 
 
-def executing(h, odom: Log, joints: Log, hold_s: float):
-    """Reset the sim, then send a stand-and-hold goal from the robot's state; its handle once feedback flows."""
+def executing(h, odom: Log, joints: Log, hold_s: float, stand_s: float):
+    """Reset the sim, stand up for ``stand_s`` of sim time (a robot left on damping sags onto the mat), then send
+    a stand-and-hold goal from the robot's state; its handle once feedback flows."""
     h.spin_until(lambda: h.call(Trigger, "/sim/reset", Trigger.Request()).success, 60.0, "the sim's world")
     h.spin_until(lambda: odom.last is not None and 0.02 <= _t(odom.last.header.stamp) < 1.0, 120.0,
                  "the sim's state after the reset")
+    h.spin_until(lambda: h.call(Trigger, "/stand", Trigger.Request()).success, 60.0,
+                 "the controller to stand (it needs a first state)")
+    stood_s = _t(odom.last.header.stamp)
+    h.spin_until(lambda: _t(odom.last.header.stamp) >= stood_s + stand_s, 120.0, "the stand-up")
     robot = RobotModel.from_yaml()
     j, o = joints.last, odom.last
     order = [list(j.name).index(n) for n in robot.joint_names]
@@ -108,7 +113,7 @@ def test_a_killed_sim_ends_the_goal_state_stale_within_the_wall_watchdog(h):
     sim, controller = start(h, lockstep=True)
     odom, joints = Log(h, Odometry, "/odom", SENSOR), Log(h, JointState, "/joint_states", SENSOR)
     commands = Log(h, JointCommand, "/joint_command", RELIABLE)
-    handle = executing(h, odom, joints, hold_s=30.0)  # far longer than the test: only a stop can end it
+    handle = executing(h, odom, joints, hold_s=30.0, stand_s=1.5)  # far longer than the test: a stop ends it
     done = handle.get_result_async()
     sim.send_signal(signal.SIGKILL)
     killed_at = time.monotonic()
@@ -136,7 +141,7 @@ def test_a_killed_controller_puts_the_sim_on_damping_within_its_command_timeout(
     odom, joints = Log(h, Odometry, "/odom", SENSOR), Log(h, JointState, "/joint_states", SENSOR)
     commands = Log(h, JointCommand, "/joint_command", RELIABLE)
     diagnostics = Log(h, DiagnosticArray, "/diagnostics", 10)
-    executing(h, odom, joints, hold_s=30.0)
+    executing(h, odom, joints, hold_s=30.0, stand_s=0.3)
     controller.send_signal(signal.SIGKILL)
     killed_at = time.monotonic()
 
