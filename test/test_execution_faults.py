@@ -164,8 +164,9 @@ def test_a_killed_controller_puts_the_sim_on_damping_within_its_command_timeout(
     # The sim's own account against what was sent: the last command the test saw is the one it names.
     sent_s = max(_t(m.header.stamp) for _, m in commands.all)
     assert abs(last_command_s - sent_s) <= 0.05, (last_command_s, sent_s)
-    assert SIM.command_timeout_s <= timed_out_s - last_command_s <= SIM.command_timeout_s + SIM.control_period_s, \
-        (last_command_s, timed_out_s)
+    # The node checks before each control period's step: at most one period past the timeout (and float slack).
+    latest_s = SIM.command_timeout_s + 1.5 * SIM.control_period_s
+    assert SIM.command_timeout_s <= timed_out_s - last_command_s <= latest_s, (last_command_s, timed_out_s)
     # What the joints got: before the timeout the controller's torques (holding the stance against gravity),
     # after it damping only, tau = -kd * dq (the published effort is the last physics step's, half a period old).
     robot = RobotModel.from_yaml()

@@ -226,6 +226,10 @@ class SimNode(Node):
             with self._lock:
                 if self.sim is not None:
                     self._count_stale_command()
+                    if self.sim.check_command_timeout():  # a dead controller: damping only (lockstep waits instead)
+                        self.get_logger().error(
+                            f"no joint command for {self.params.command_timeout_s} s of sim time: joint drivers on "
+                            f"damping only at t = {self.sim.command_timed_out_at_s:.3f} s")
                     self._step()
 
     def _count_stale_command(self) -> None:
@@ -234,12 +238,8 @@ class SimNode(Node):
             self.stale_command_steps += 1
 
     def _step(self) -> None:
-        timeouts = self.sim.command_timeouts
         self.sim.advance()
         self.steps += 1
-        if self.sim.command_timeouts != timeouts:
-            self.get_logger().error(f"no joint command for {self.params.command_timeout_s} s of sim time: joint "
-                                    f"drivers on damping only at t = {self.sim.command_timed_out_at_s:.3f} s")
         self._publish_state()
 
     def _republish(self) -> None:

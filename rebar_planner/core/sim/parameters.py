@@ -70,9 +70,10 @@ class SimParameters:
     base_inertia_scale: float = 1.0
     payload_kg: float = 0.0
     payload_position_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    # Command watchdog of the joint drivers: once a controller has commanded, no new command for this much sim
-    # time (a controller that died) switches them to damping only, command_timeout_kd_n_m_s_rad with no stiffness
-    # and no feed-forward effort, until the next command; 0: off. A lockstep sim only steps on commands.
+    # Command watchdog of the joint drivers (RebarSim.check_command_timeout, run by the sim node before each
+    # real-time step): once a controller has commanded, no new command for this much sim time (a controller that
+    # died) switches them to damping only, command_timeout_kd_n_m_s_rad with no stiffness and no feed-forward
+    # effort, until the next command; 0: off. A lockstep sim only steps on commands.
     command_timeout_s: float = 0.1
     command_timeout_kd_n_m_s_rad: float = 2.0
 

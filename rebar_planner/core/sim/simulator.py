@@ -163,17 +163,21 @@ class RebarSim:
         """Whether the joint drivers are on the watchdog's damping (no command for ``command_timeout_s``)."""
         return self.command_timed_out_at_s is not None
 
-    def _watch_command(self) -> None:
-        """Switch to damping only once the newest command is older than ``command_timeout_s`` (sim time)."""
+    def check_command_timeout(self) -> bool:
+        """The joint drivers' watchdog, for a caller that steps without waiting for commands (the sim node in real
+        time) to run before each step: once the newest command is older than ``command_timeout_s`` (sim time), hold
+        damping only. True when it switched now. A plain RebarSim is a zero-order hold and never checks by itself."""
         timeout_s = self.params.command_timeout_s
         if timeout_s <= 0.0 or self._command_set_s is None or self.command_timed_out:
-            return
+            return False
         if self.time_s - self._command_set_s > timeout_s + 0.5 * self.params.timestep_s:
             nj = self.robot.nj
             self.command = replace(JointCommand.zero(nj), kd=np.full(nj, self.params.command_timeout_kd_n_m_s_rad))
             self._pending.clear()
             self.command_timed_out_at_s = self.time_s
             self.command_timeouts += 1
+            return True
+        return False
 
     def _take_due_command(self) -> None:
         """Make the newest pending command whose time has come the one in effect (half a step of float slack)."""
@@ -263,7 +267,6 @@ class RebarSim:
     def step(self) -> None:
         """One physics step with the held command re-evaluated on the current joint state."""
         self._take_due_command()
-        self._watch_command()
         self._end_slips()
         q = self.data.qpos[self.index.qpos_of_joint]
         dq = self.data.qvel[self.index.dof_of_joint]
