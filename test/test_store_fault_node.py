@@ -3,7 +3,7 @@
 The real contact planner, grid_map and torso_planner, with the fake TO server of
 test/support/fake_to_server.py (a trial reaches the goal in seconds), on a store that already
 holds a plan (test/support/stored_plan.py). The store is full (``experience_db_max_mb`` caps it
-at the size it has: SQLite answers SQLITE_FULL, as on a full disk) or its file is read-only.
+at the size it has: SQLite answers SQLITE_FULL, as on a full disk) or its file or directory is read-only.
 An accumulation is aborted with a message naming the store and reports no trial, a re-plan
 is answered STORE_ERROR naming it, the stored plan is still served, and the file holds
 exactly what it held, sound.
@@ -50,15 +50,18 @@ def start_stack(harness, grid_file, db: Path, parameters: dict) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("fault", ["disk_full", "read_only"])
+@pytest.mark.parametrize("fault", ["disk_full", "read_only_file", "read_only_directory"])
 def test_a_store_that_refuses_writes_fails_the_trial_by_name_and_still_serves_plans(harness, grid_file, tmp_path,
                                                                                   fault):
-    db = tmp_path / "exp.sqlite"
+    db = tmp_path / "store" / "exp.sqlite"
+    db.parent.mkdir()
     seed_store(db, load_grid(grid_file("case1")))
     before = counts(db)
     reason = "disk full" if fault == "disk_full" else "read-only"
     parameters = {"experience_db_max_mb": db.stat().st_size / 1e6} if fault == "disk_full" else {}
-    with read_only(db) if fault == "read_only" else contextlib.nullcontext():
+    fixed = {"read_only_file": db, "read_only_directory": db.parent}.get(fault)
+    assert not db.with_name("exp.sqlite-wal").exists()  # closed cleanly: nothing in the directory to write into
+    with read_only(fixed) if fixed is not None else contextlib.nullcontext():
         start_stack(harness, grid_file, db, parameters)
         harness.spin_until(lambda: plan(harness, use_grid_poses=True, use_torso_path=True).status
                            != PlanTraversal.Response.NO_GRID, 60.0, "the grid and torso path at the planner")

@@ -37,13 +37,15 @@ def grid():
 
 
 def counts(path: Path) -> dict[str, int]:
-    """Rows per table, read on a connection of its own (what another process would see)."""
-    with contextlib.closing(sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True)) as db:
+    """Rows per table, read on a connection of its own (what another process would see). Not a read-only one: that
+    would leave the -wal and -shm files behind, and a read-only directory holding them is no longer read-only for
+    the store (SQLite writes into the existing files)."""
+    with contextlib.closing(sqlite3.connect(path)) as db:
         return {t: db.execute(f"SELECT COUNT(*) FROM {t}").fetchone()[0] for t in ("trials", "updates", "plans")}
 
 
 def integrity(path: Path) -> str:
-    with contextlib.closing(sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True)) as db:
+    with contextlib.closing(sqlite3.connect(path)) as db:
         return db.execute("PRAGMA integrity_check").fetchone()[0]
 
 
