@@ -82,6 +82,7 @@ from rebar_planner.paths import config_path
 
 NAN = float("nan")
 STORED_ANSWERS_KEPT = 16  # converted stored plans kept for lookups (about 1 MB each), least recently used dropped
+BYTES_PER_MB = 1_000_000
 BUSY_MESSAGE = "another planning job (an accumulation or a re-plan) is running: retry later; stored plans are served"
 
 
@@ -154,7 +155,7 @@ class ContactPlannerNode(Node):
         self.cost_max = AccumulateParameters.from_yaml(experience_file).cost_max  # J_max
         db = Path(value("experience_db")).expanduser() if value("experience_db") else default_experience_db()
         db.parent.mkdir(parents=True, exist_ok=True)
-        max_bytes = int(value("experience_db_max_mb") * 1e6)
+        max_bytes = int(value("experience_db_max_mb") * BYTES_PER_MB)
         self.store = ExperienceStore(db, max_size_bytes=max_bytes)  # thread-safe: lookups read on their own connections
         if not self.store.writable:
             self.get_logger().error(f"experience store {db} is read-only ({self.store.read_only_reason}): stored "
