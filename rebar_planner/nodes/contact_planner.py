@@ -49,7 +49,7 @@ from rebar_planner.core.accumulate import (
     TrialRecord,
 )
 from rebar_planner.core.experience import ExperienceParameters
-from rebar_planner.core.experience_store import ExperienceKey, ExperienceStore
+from rebar_planner.core.experience_store import ExperienceKey, ExperienceStore, ExperienceStoreWriteError
 from rebar_planner.core.grid import GridError, Pose2D, RebarGrid
 from rebar_planner.core.mode_graph import ModeGraphParameters
 from rebar_planner.core.modes import Foothold, stance_footholds
@@ -88,6 +88,7 @@ from rebar_planner.nodes.transition_pool import (
 
 NAN = float("nan")
 STORED_ANSWERS_KEPT = 16  # converted stored plans kept for lookups (about 1 MB each), least recently used dropped
+BYTES_PER_MB = 1_000_000
 BUSY_MESSAGE = "another planning job (an accumulation or a re-plan) is running: retry later; stored plans are served"
 
 
@@ -147,6 +148,8 @@ class ContactPlannerNode(Node):
         p("transition_retry_backoff_s", RETRY_BACKOFF_S, "first wait when every TO server answered BUSY, s", low=0.0)
         p("transition_retry_backoff_max_s", RETRY_BACKOFF_MAX_S, "the BUSY waits double up to this, s", low=0.0)
         p("service_queue_depth", SERVICE_QUEUE_DEPTH, "requests (and answers) /plan and the action keep", low=1)
+        p("experience_db_max_mb", 0.0, "MB the experience store may grow to (0: no cap); beyond it a trial fails as "
+          "on a full disk (STORE_ERROR)", low=0.0)
         value = lambda name: self.get_parameter(name).value  # noqa: E731
 
         self.robot = RobotModel.from_yaml(value("robot_file") or None)
@@ -164,7 +167,11 @@ class ContactPlannerNode(Node):
         declared.refuse_unknown_overrides()
         db = Path(value("experience_db")).expanduser() if value("experience_db") else default_experience_db()
         db.parent.mkdir(parents=True, exist_ok=True)
-        self.store = ExperienceStore(db)  # thread-safe: lookups read on their own read-only connections
+        max_bytes = int(value("experience_db_max_mb") * BYTES_PER_MB)
+        self.store = ExperienceStore(db, max_size_bytes=max_bytes)  # thread-safe: lookups read on their own connections
+        if not self.store.writable:
+            self.get_logger().error(f"experience store {db} is read-only ({self.store.read_only_reason}): stored "
+                                    f"plans are served, every trial fails")
         queue = service_qos(value("service_queue_depth"))
         self.pool = TransitionClientPool(self, value("server_discovery_timeout"), value("transition_timeout"),
                                          value("solver"), value("transition_retry_backoff_s"),
@@ -206,8 +213,13 @@ class ContactPlannerNode(Node):
     # ------------------------------------------------------------------ inputs
 
     def _on_grid(self, msg: RebarGridMsg) -> None:
+        """A new grid replaces the planner; the same grid again (a restarted grid_map) keeps it and its torso path."""
         try:
             grid = grid_from_msg(msg)
+            with self._state_lock:
+                if self._grid is not None and self._grid.fingerprint() == grid.fingerprint():
+                    self.get_logger().info(f"grid '{grid.name}' again (unchanged): the mode graph is kept")
+                    return
             planner = GridPlanner(grid, self.robot, self.search_params, self.reachability)
         except (GridError, MessageError, ValueError) as exc:
             self.get_logger().error(f"ignoring grid '{msg.name}': {exc}")
@@ -347,6 +359,10 @@ class ContactPlannerNode(Node):
         except (NoTransitionServer, StartStateError) as exc:
             goal_handle.abort()
             result.message = str(exc)
+        except ExperienceStoreWriteError as exc:  # the trial that could not be kept is not counted
+            goal_handle.abort()
+            result.message = f"trial not recorded: {exc}"
+            self.get_logger().error(result.message)
         finally:
             self._job_lock.release()
         self.get_logger().info(f"accumulation: {result.message}")
@@ -504,6 +520,9 @@ class ContactPlannerNode(Node):
                     return _failed(response, PlanStatus.TIMEOUT, f"no plan within {budget:.0f} s: {last}")
         except (NoTransitionServer, StartStateError) as exc:
             return _failed(response, PlanStatus.SOLVER_FAILURE, str(exc))
+        except ExperienceStoreWriteError as exc:
+            self.get_logger().error(f"plan: trial not recorded: {exc}")
+            return _failed(response, PlanStatus.STORE_ERROR, f"trial not recorded: {exc}")
         return _failed(response, PlanStatus.SOLVER_FAILURE, last)
 
     def _request_planner(self, request: PlanTraversal.Request, grid: RebarGrid) -> GridPlanner:

@@ -1,6 +1,7 @@
 """sim node: the MuJoCo simulator of the robot on the rebar grid (docs/architecture.md).
 
-Subscribes ``/rebar_grid`` (latched; the world is built when it arrives) and
+Subscribes ``/rebar_grid`` (latched; the world is built when a grid arrives, and kept, robot and time, when
+the same grid arrives again from a restarted grid_map) and
 ``/joint_command`` (rebar_msgs_py/JointCommand). Publishes ``/clock``, ``/joint_states``,
 ``/imu`` and ``/odom`` (motion-capture-like base pose and twist, twist in the base frame).
 Lockstep mode: the world advances one control period only when the command for the
@@ -20,7 +21,9 @@ the base) and ``~/slip`` (std_msgs/Float64MultiArray ``[leg_index, duration_s, f
 sliding friction of that foot, robot leg order, times ``friction_scale`` in [0, 1] for ``duration_s``
 from now, then restored; a reset restores it too). A malformed push or slip is logged and ignored.
 ``/diagnostics`` once a second (wall): steps, the real-time factor reached, late steps and steps
-without a fresh command.
+without a fresh command. The joint drivers' command watchdog (``command_timeout_s`` of sim time
+without a new command, once one came: a dead controller) puts them on damping only; the
+diagnostics then say so (ERROR, ``command_timed_out``, when), and so do the published efforts.
 """
 
 from __future__ import annotations
@@ -43,7 +46,7 @@ from rebar_planner.core.control.reference import bar_stance_footholds, stance_co
 from rebar_planner.core.robot import RobotModel
 from rebar_planner.core.sim import JointCommand, RebarSim, SensorReading, SimParameters
 from rebar_planner.nodes.conversions import MessageError, grid_from_msg, stamp_msg
-from rebar_planner.nodes.diagnostics import OK, WARN, DiagnosticsPublisher, diagnostic_status
+from rebar_planner.nodes.diagnostics import ERROR, OK, WARN, DiagnosticsPublisher, diagnostic_status
 from rebar_planner.nodes.parameters import NodeParameters
 from rebar_planner.nodes.qos import LATCHED, RELIABLE, SENSOR
 from rebar_planner.nodes.spin import run_node
@@ -178,8 +181,12 @@ class SimNode(Node):
         return round(self.sim.time_s / self.params.control_period_s) if self.sim else 0
 
     def _on_grid(self, msg: RebarGridMsg) -> None:
+        """Build the world from a new grid; the grid it already has again (a restarted grid_map) changes nothing."""
         try:
             grid = grid_from_msg(msg)
+            if self.sim is not None and grid.fingerprint() == self.sim.grid.fingerprint():
+                self.get_logger().info(f"grid '{grid.name}' again (unchanged): the world and the robot are kept")
+                return
             sim = RebarSim(self.robot, grid, self.params)
         except (MessageError, ValueError) as exc:
             self.get_logger().error(f"cannot build the world from the grid: {exc}")
@@ -219,6 +226,10 @@ class SimNode(Node):
             with self._lock:
                 if self.sim is not None:
                     self._count_stale_command()
+                    if self.sim.check_command_timeout():  # a dead controller: damping only (lockstep waits instead)
+                        self.get_logger().error(
+                            f"no joint command for {self.params.command_timeout_s} s of sim time: joint drivers on "
+                            f"damping only at t = {self.sim.command_timed_out_at_s:.3f} s")
                     self._step()
 
     def _count_stale_command(self) -> None:
@@ -328,10 +339,18 @@ class SimNode(Node):
         missed = self.late_steps + self.stale_command_steps
         level = WARN if missed and not self.lockstep else OK
         message = "lockstep" if self.lockstep else f"real time, {missed} missed steps"
+        sim = self.sim
+        timed_out = sim is not None and sim.command_timed_out
+        if timed_out:
+            level, message = ERROR, f"{message}; no joint command since t = {sim.command_set_s:.3f} s: damping only"
         return [diagnostic_status(self, "simulation", level, message, {
             "lockstep": self.lockstep, "steps": self.steps, "sim_time_s": sim_s, "real_time_factor": factor,
             "late_steps": self.late_steps, "stale_command_steps": self.stale_command_steps,
-            "control_period_s": self.params.control_period_s})]
+            "control_period_s": self.params.control_period_s, "command_timed_out": timed_out,
+            "command_timed_out_at_s": sim.command_timed_out_at_s if timed_out else float("nan"),
+            "last_command_at_s": sim.command_set_s if sim is not None and sim.command_set_s is not None
+            else float("nan"), "command_timeouts": sim.command_timeouts if sim is not None else 0,
+            "command_timeout_s": self.params.command_timeout_s})]
 
 
 def main(args: list[str] | None = None) -> None:

@@ -67,6 +67,11 @@ class ControllerParameters:
     mpc_period_s: float = param(0.01, "MPC period, s (100 Hz)", low=0.0)
     wbc_period_s: float = param(0.002, "WBC period and command step, s (500 Hz)", low=0.0)
     state_timeout_s: float = param(0.02, "watchdog: a state older than this enters the safe stop, s", low=0.0)
+    # The node's second watchdog, on the wall clock: on sim time the clock stops with the sim (a killed sim sends
+    # neither state nor /clock), so no state for this many wall seconds triggers the same safe stop (STATE_STALE).
+    state_timeout_wall_s: float = param(
+        1.0, "wall-clock watchdog: no state for this long enters the same safe stop (a killed sim stops sim time), s",
+        low=0.0)
     safe_stop_kp: float = param(
         0.0, "safe stop joint stiffness toward the last measured joints, N m/rad (0: damping only)", low=0.0, live=True)
     safe_stop_kd: float = param(2.0, "safe stop joint damping, N m s/rad", low=0.0, live=True)
