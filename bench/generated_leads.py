@@ -3,7 +3,10 @@
 For each seed, a grid from ``rebar_planner.core.grid_generator`` (``--family``, default mixed), a fresh
 mode graph and one A* search (config/params/search.yaml) from the grid's start to its goal, without the
 torso path and, with ``--torso``, with it too. Counts the grids with a lead, and why the others have none
-(no lead at all, search budget); times the searches (median, p99). Prints a table, then one JSON line.
+(no lead at all, search budget); times the searches (median, p99). Two checks of what a lead is worth (the
+mode graph's goal test is the CoM position only, and it has no torso collision): whether the lead's last
+mode faces the goal yaw (within ``HEADING_OK_RAD``), and whether its nominal CoMs stay outside every tall
+obstacle's footprint. Prints a table, then one JSON line.
 
     .venv/bin/python bench/generated_leads.py [--quick] [--seeds N] [--family mixed] [--torso]
 """
@@ -12,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import statistics
 import sys
 import time
@@ -22,11 +26,27 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from rebar_planner.core.grid_generator import generate_grid
-from rebar_planner.core.mode_graph import ModeGraph
+from rebar_planner.core.mode_graph import ModeGraph, wrap_angle
 from rebar_planner.core.reachability import load_or_fit_reachability
 from rebar_planner.core.robot import RobotModel
 from rebar_planner.core.search import GoalUnreachable, SearchBudgetExceeded, load_search_parameters, search_lead
 from rebar_planner.core.torso import plan_torso_path
+
+HEADING_OK_RAD = 0.35  # the mode graph's heading window
+TALL_OBSTACLE_M = 0.15  # the grid_map node's tall-obstacle height: these block the torso
+
+
+def tall_obstacle_clearance(grid, xy) -> float:
+    """Signed xy distance (m) of a point from the nearest tall obstacle's footprint (negative inside)."""
+    best = math.inf
+    for o in grid.obstacles:
+        if o.top_z < TALL_OBSTACLE_M:
+            continue
+        c, s = math.cos(o.yaw_rad), math.sin(o.yaw_rad)
+        d = np.asarray(xy) - o.center[:2]
+        local = np.abs([c * d[0] + s * d[1], -s * d[0] + c * d[1]]) - 0.5 * o.size[:2]
+        best = min(best, float(np.hypot(*np.maximum(local, 0.0))) if np.any(local > 0.0) else float(local.max()))
+    return best
 
 
 def search_once(grid, robot, reach, params, torso_path) -> dict:
@@ -40,13 +60,19 @@ def search_once(grid, robot, reach, params, torso_path) -> dict:
     except GoalUnreachable as exc:
         return {"outcome": "no_lead", "time_s": time.perf_counter() - t0, "message": str(exc)}
     stats = result.statistics
+    yaw_error = abs(float(wrap_angle(graph.data(result.path[-1]).yaw - grid.goal.yaw)))
+    clearance = min(tall_obstacle_clearance(grid, graph.com(node)[:2]) for node in result.path)
     return {"outcome": "lead", "time_s": stats.time_s, "expanded": stats.expanded_nodes,
-            "lead_length": stats.lead_length}
+            "lead_length": stats.lead_length, "goal_yaw_error_rad": yaw_error,
+            "tall_obstacle_clearance_m": None if math.isinf(clearance) else clearance}
 
 
 def summarize(rows: list[dict]) -> dict:
-    times = [r["time_s"] for r in rows if r["outcome"] == "lead"]
+    leads = [r for r in rows if r["outcome"] == "lead"]
+    times = [r["time_s"] for r in leads]
     return {"grids": len(rows), "leads": len(times),
+            "leads_facing_goal_yaw": sum(r["goal_yaw_error_rad"] <= HEADING_OK_RAD for r in leads),
+            "leads_through_tall_obstacle": sum((r["tall_obstacle_clearance_m"] or 0.0) < 0.0 for r in leads),
             "no_lead": sum(r["outcome"] == "no_lead" for r in rows),
             "search_budget": sum(r["outcome"] == "search_budget" for r in rows),
             "median_s": statistics.median(times) if times else None,
@@ -85,7 +111,8 @@ def main(argv: list[str] | None = None) -> int:
         median = "-" if s["median_s"] is None else f"{s['median_s']:.3f}"
         p99 = "-" if s["p99_s"] is None else f"{s['p99_s']:.3f}"
         print(f"{label}: lead on {s['leads']}/{s['grids']} (no lead {s['no_lead']}, budget {s['search_budget']}), "
-              f"search median {median} s, p99 {p99} s")
+              f"search median {median} s, p99 {p99} s; facing the goal yaw {s['leads_facing_goal_yaw']}, "
+              f"CoM through a tall obstacle {s['leads_through_tall_obstacle']}")
     print(json.dumps({"family": args.family, "seeds": [seeds.start, seeds.stop - 1], **summary}))
     return 0
 

@@ -7,6 +7,7 @@ benchmark's grids look like.
 from __future__ import annotations
 
 import math
+import textwrap
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -33,6 +34,7 @@ class SheetStyle:
     bar_width_pt: float = 1.0
     tall_obstacle_height_m: float = 0.15  # as the grid_map node's default: taller blocks the torso
     pose_arrow_m: float = 0.2
+    title_width_chars: int = 45
 
 
 def _draw_pose(ax, pose: Pose2D, color: str, label: str, style: SheetStyle) -> None:
@@ -57,7 +59,7 @@ def draw_grid_panel(ax, grid: RebarGrid, norm: Normalize, style: SheetStyle) -> 
     _draw_pose(ax, grid.goal, "red", "goal", style)
     ax.autoscale_view()
     ax.set_aspect("equal")
-    ax.set_title(grid.name, fontsize=7)
+    ax.set_title(textwrap.fill(grid.name.replace("+", "+ "), style.title_width_chars), fontsize=7)
     ax.tick_params(labelsize=6)
 
 

@@ -65,6 +65,7 @@ class GeneratorParameters:
     # holes and missing bars
     hole_count_range: CountRange = (1, 2)
     hole_size_range_m: Range = (0.2, 0.45)  # each side of a hole block
+    hole_offset_range_m: Range = (-0.4, 0.4)  # a hole's centre from the path's centre line
     missing_bar_count_range: CountRange = (1, 3)
     # steps: sections along the mat at 2-3 heights
     level_count_range: CountRange = (2, 3)
@@ -80,7 +81,7 @@ class GeneratorParameters:
     pillar_count_range: CountRange = (1, 2)
     pillar_size_range_m: Range = (0.15, 0.3)
     pillar_height_range_m: Range = (1.0, 1.2)
-    pillar_offset_range_m: Range = (-0.3, 0.3)  # from the path's centre line
+    pillar_offset_range_m: Range = (-0.3, 0.3)  # a pillar's centre from the path's centre line
     barrier_count_range: CountRange = (1, 1)
     barrier_thickness_range_m: Range = (0.02, 0.04)
     barrier_height_range_m: Range = (0.04, 0.07)
@@ -97,7 +98,7 @@ class GeneratorParameters:
     goal_inset_m: float = 0.4  # goal pose (and a turn's apex) from the far edge
     side_margin_m: float = 0.45  # path centre line from the mat's sides
     keepout_radius_m: float = 0.35  # holes, missing bars and obstacles keep this far from start and goal (xy)
-    path_fraction_range: Range = (0.25, 0.75)  # pillars and barriers sit in this part of the path
+    path_fraction_range: Range = (0.25, 0.75)  # holes, pillars and barriers sit in this part of the path
     # the robot (Go1 nominal stance, config/robot/go1.yaml) for stance placement and the corridor check
     foot_offsets_xy_m: tuple[tuple[float, float], ...] = ((0.1881, 0.12675), (0.1881, -0.12675),
                                                           (-0.1881, 0.12675), (-0.1881, -0.12675))
@@ -391,12 +392,14 @@ def _segment_near_stances(scene: _Scene, segment: _Segment, p: GeneratorParamete
 
 
 def _draw_holes(rng: np.random.Generator, scene: _Scene, p: GeneratorParameters) -> None:
-    """Blocks of bars cut out (the goal stays connected) and whole bars missing, all away from the stances."""
+    """Blocks of bars cut out near the path (the goal stays connected around them) and whole bars missing,
+    all away from the stances."""
     x0, y0, x1, y1 = scene.rect
     for _ in range(_count(rng, p.hole_count_range)):
         for _ in range(p.max_attempts):
             w, h = _uniform(rng, p.hole_size_range_m), _uniform(rng, p.hole_size_range_m)
-            cx, cy = rng.uniform(x0 + 0.5 * w, x1 - 0.5 * w), rng.uniform(y0 + 0.5 * h, y1 - 0.5 * h)
+            point, tangent = _path_point(scene, _uniform(rng, p.path_fraction_range))
+            cx, cy = point + _uniform(rng, p.hole_offset_range_m) * np.array([-tangent[1], tangent[0]])
             hole = (cx - 0.5 * w, cy - 0.5 * h, cx + 0.5 * w, cy + 0.5 * h)
             if _rect_distance(hole, scene.start[:2]) < p.keepout_radius_m or \
                     _rect_distance(hole, scene.goal[:2]) < p.keepout_radius_m:
