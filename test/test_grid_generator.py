@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from functools import cache
 
 import numpy as np
 import pytest
@@ -13,15 +14,21 @@ from rebar_planner.core.grid_generator import (
     FAMILIES,
     GeneratorParameters,
     generate_grid,
-    generation_info,
     resolve_families,
 )
+from rebar_planner.core.grid_generator import generation_info as _generation_info
 from rebar_planner.core.mode_graph import ModeGraph, wrap_angle
 from rebar_planner.core.search import load_search_parameters, search_lead
 
 P = GeneratorParameters()
 SEEDS = range(12)
 TALL_M = 0.15  # the grid_map node's tall-obstacle height
+
+
+@cache
+def generation_info(seed: int, family: str) -> dict:
+    """What the generator drew (cached: a grid takes ~0.1 s, the torso-path check included)."""
+    return _generation_info(seed, family)
 
 
 def _in(value: float, bounds: tuple[float, float], tol: float = 1e-9) -> bool:
@@ -187,13 +194,17 @@ def test_fifty_seeds_validate_and_a_go1_stands_at_start_and_goal(robot_and_reach
         assert len(graph.successors(graph.start_node()).nodes) > 0, grid.name
 
 
-@pytest.mark.parametrize("seed", range(6))
-def test_the_lead_search_finds_a_lead(robot_and_reach, seed):
+@pytest.mark.parametrize("family", FAMILIES)
+def test_the_lead_search_finds_a_lead_on_each_family(robot_and_reach, family):
+    """The discrete planner alone (no TO, no torso path) reaches each family's goal; every family together
+    is harder: bench/generated_leads.py --family all."""
     robot, reach = robot_and_reach
     params = load_search_parameters()
-    grid = generate_grid(seed, "all")
-    result = search_lead(ModeGraph.for_robot(grid, robot, reach, params.mode_graph), params.search)
-    assert result.statistics.lead_length > 4
+    for seed in range(2):
+        grid = generate_grid(seed, family)
+        graph = ModeGraph.for_robot(grid, robot, reach, params.mode_graph)
+        result = search_lead(graph, params.search)
+        assert graph.is_goal(result.path[-1]) and result.statistics.lead_length > 4
 
 
 def test_cli_generate_writes_the_grid_files_and_show_draws_a_sheet(tmp_path, capsys):

@@ -9,14 +9,16 @@ families, each adding one kind of variation to a plain two-layer mat like case1:
 - ``steps``: the mat in 2-3 sections at different heights, a few cm apart;
 - ``mixed_diameter``: every bar's diameter drawn from 10-16 mm;
 - ``pillars``, ``barriers``, ``debris`` (``obstacles`` = all three);
-- ``turn``: the goal heading turned up to 180 deg from the start heading.
+- ``turn``: the goal heading turned up to 180 deg from the start heading, on a mat that is a band along the
+  turning centre line (an L or U shape), so the path has to turn with it.
 
 Geometry is built in the mat frame (x along the start heading, origin at the mat corner),
 then yawed into the world. The start and goal poses are placed so that the Go1's nominal
 stance snapped onto the bars (as the mode graph snaps it) puts each foot close to its nominal
 spot and clear of the other bars; holes and obstacles keep away from both stances, and a
 raster check keeps the goal connected to the start around holes and pillars for a body of
-the robot's width. Every grid goes through :func:`parse_grid`, the file validation.
+the robot's width, and the project's torso planner must find a path from the start to the goal. Every grid
+goes through :func:`parse_grid`, the file validation.
 Each family draws from its own random stream (seed, family), so adding a family to a seed
 leaves the others' draws unchanged.
 """
@@ -31,6 +33,7 @@ import numpy as np
 from scipy import ndimage
 
 from rebar_planner.core.grid import GRID_FILE_VERSION, RebarGrid, parse_grid
+from rebar_planner.core.torso import TorsoPathUnreachable, plan_torso_path
 
 FAMILIES: tuple[str, ...] = ("lattice", "rotated", "holes", "steps", "mixed_diameter", "pillars", "barriers",
                              "debris", "turn")
@@ -59,6 +62,7 @@ class GeneratorParameters:
     length_range_m: Range = (1.5, 4.0)  # along the start heading
     width_range_m: Range = (1.2, 2.0)
     min_bar_length_m: float = 0.1  # shorter bar pieces (clipped, cut by holes) are dropped
+    band_sample_step_m: float = 0.01  # bars are clipped to a turning mat's band at this resolution
     # rotated: lattice against the walking direction, and the whole scene's yaw
     lattice_angle_range_rad: Range = (-math.pi / 4.0, math.pi / 4.0)
     world_yaw_range_rad: Range = (-math.pi, math.pi)
@@ -93,6 +97,7 @@ class GeneratorParameters:
     # turn: start-to-goal heading change (sign drawn), along an arc of this radius
     turn_range_rad: Range = (0.0, math.pi)
     turn_radius_range_m: Range = (0.3, 0.5)
+    turn_band_half_width_m: float = 0.45  # a turning mat keeps only the bars this close to its centre line (L, U)
     # start and goal
     start_inset_m: float = 0.45  # start pose from the mat's near edge
     goal_inset_m: float = 0.4  # goal pose (and a turn's apex) from the far edge
@@ -145,6 +150,8 @@ class _Scene:
     segments: list[_Segment] = field(default_factory=list)
     holes: list[tuple[float, float, float, float]] = field(default_factory=list)
     obstacles: list[dict[str, Any]] = field(default_factory=list)  # center, size, yaw (mat frame)
+    band_xy: np.ndarray | None = None  # a turning mat: its centre line, extended to the mat's ends
+    band_half_width_m: float = math.inf
     info: dict[str, Any] = field(default_factory=dict)
 
 
@@ -186,7 +193,7 @@ def generate_grid_data(seed: int, families: str | list[str] | tuple[str, ...] | 
     :func:`generation_info`)."""
     params = params or GeneratorParameters()
     chosen = resolve_families(families, seed, params)
-    return _to_grid_data(_scene_of(seed, chosen, params), seed, chosen, params)
+    return _generated(seed, chosen, params)[1]
 
 
 def generation_info(seed: int, families: str | list[str] | tuple[str, ...] | None = MIXED,
@@ -195,7 +202,7 @@ def generation_info(seed: int, families: str | list[str] | tuple[str, ...] | Non
     summaries."""
     params = params or GeneratorParameters()
     chosen = resolve_families(families, seed, params)
-    return {"families": list(chosen), **_scene_of(seed, chosen, params).info}
+    return {"families": list(chosen), **_generated(seed, chosen, params)[0].info}
 
 
 # ----------------------------------------------------------------------------- drawing
@@ -213,18 +220,21 @@ def _count(rng: np.random.Generator, bounds: CountRange) -> int:
     return int(rng.integers(bounds[0], bounds[1] + 1))
 
 
-def _scene_of(seed: int, families: tuple[str, ...], p: GeneratorParameters) -> _Scene:
-    """The scene of a seed: drawn again from the next streams (seed, family, attempt) while a feature finds no
-    place, so a seed always gives the same grid."""
-    error: GridGenerationError | None = None
+def _generated(seed: int, families: tuple[str, ...], p: GeneratorParameters) -> tuple[_Scene, dict[str, Any]]:
+    """The scene of a seed and its grid mapping: drawn again from the next streams (seed, family, attempt)
+    while a feature finds no place or the torso planner finds no path around the tall obstacles (its point
+    graph on the bars is sparser than the generator's corridor check), so a seed always gives the same grid."""
+    error: Exception | None = None
     for attempt in range(p.max_scene_attempts):
         try:
             scene = _draw_scene(seed, families, p, attempt)
-        except GridGenerationError as exc:
+            data = _to_grid_data(scene, seed, families, p)
+            plan_torso_path(parse_grid(data, data["name"]))
+        except (GridGenerationError, TorsoPathUnreachable) as exc:
             error = exc
             continue
         scene.info["attempt"] = attempt
-        return scene
+        return scene, data
     raise GridGenerationError(f"seed {seed}, families {'+'.join(families)}: {error}")
 
 
@@ -246,6 +256,12 @@ def _draw_scene(seed: int, families: tuple[str, ...], p: GeneratorParameters, at
         sign = -1.0 if magnitude >= math.pi - 1e-9 else float(rng.choice([-1.0, 1.0]))  # 180: the shorter arc is cw
         turn, radius = sign * magnitude, _uniform(rng, p.turn_radius_range_m)
     scene = _layout(length, width, turn, radius, spacing, p)
+    if "turn" in has:
+        first, last = scene.path_xy[1] - scene.path_xy[0], scene.path_xy[-1] - scene.path_xy[-2]
+        scene.band_xy = np.vstack([scene.path_xy[0] - p.start_inset_m * first / np.linalg.norm(first),
+                                   scene.path_xy,
+                                   scene.path_xy[-1] + p.goal_inset_m * last / max(np.linalg.norm(last), 1e-12)])
+        scene.band_half_width_m = p.turn_band_half_width_m
     scene.info.update(spacing_m=list(spacing), length_m=scene.rect[2] - scene.rect[0],
                       width_m=scene.rect[3] - scene.rect[1], turn_rad=turn, turn_radius_m=radius)
     world_yaw = 0.0
@@ -377,7 +393,44 @@ def _build_bars(scene: _Scene, diameters: np.random.Generator | None, p: Generat
             s.start[2] = s.end[2] = ground + 0.5 * s.diameter_m
         for s in layers[1]:
             s.start[2] = s.end[2] = top_of_bottom + 0.5 * s.diameter_m
-        scene.segments.extend(layers[0] + layers[1])
+        scene.segments.extend(q for s in layers[0] + layers[1] for q in _clip_to_band(s, scene, p))
+
+
+def _on_mat(scene: _Scene, xy: np.ndarray) -> np.ndarray:
+    """Whether points (n, 2) lie on the mat: in its rectangle and, for a turning mat, in its band."""
+    xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+    x0, y0, x1, y1 = scene.rect
+    inside = (xy[:, 0] >= x0) & (xy[:, 0] <= x1) & (xy[:, 1] >= y0) & (xy[:, 1] <= y1)
+    if scene.band_xy is not None:
+        inside &= _polyline_distance(xy, scene.band_xy) <= scene.band_half_width_m
+    return inside
+
+
+def _polyline_distance(points_xy: np.ndarray, path_xy: np.ndarray) -> np.ndarray:
+    """Distance (n,) from points (n, 2) to a polyline (m, 2)."""
+    a, b = path_xy[:-1], path_xy[1:]
+    ab = b - a
+    t = np.clip(np.einsum("nij,ij->ni", points_xy[:, None, :] - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab),
+                                                                                 1e-18), 0.0, 1.0)
+    return np.linalg.norm(points_xy[:, None, :] - (a + t[..., None] * ab), axis=-1).min(axis=1)
+
+
+def _clip_to_band(segment: _Segment, scene: _Scene, p: GeneratorParameters) -> list[_Segment]:
+    """The pieces of ``segment`` on the mat's band (all of it on a rectangular mat), each long enough."""
+    if scene.band_xy is None:
+        return [segment]
+    n = max(2, math.ceil(segment.length_m / p.band_sample_step_m) + 1)
+    t = np.linspace(0.0, 1.0, n)
+    inside = _on_mat(scene, segment.start[:2] + t[:, None] * (segment.end[:2] - segment.start[:2]))
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], inside.astype(int), [0]])))
+    pieces = []
+    for first, stop in zip(edges[::2], edges[1::2], strict=True):
+        a, b = t[first], t[stop - 1]
+        if (b - a) * segment.length_m >= p.min_bar_length_m:
+            d = segment.end - segment.start
+            pieces.append(_Segment(segment.start + a * d, segment.start + b * d, segment.diameter_m, segment.layer,
+                                   segment.section))
+    return pieces
 
 
 def _near_stances(scene: _Scene, xy: np.ndarray, p: GeneratorParameters) -> np.ndarray:
@@ -450,7 +503,7 @@ def _connected(scene: _Scene, holes: list, pillars: list[np.ndarray], p: Generat
     xs, ys = np.arange(x0, x1 + r, r), np.arange(y0, y1 + r, r)
     gx, gy = np.meshgrid(xs, ys, indexing="ij")
     cells = np.column_stack([gx.ravel(), gy.ravel()])
-    blocked = np.zeros(len(cells), dtype=bool)
+    blocked = ~_on_mat(scene, cells)
     for hole in holes:
         dx = np.maximum.reduce([hole[0] - cells[:, 0], np.zeros(len(cells)), cells[:, 0] - hole[2]])
         dy = np.maximum.reduce([hole[1] - cells[:, 1], np.zeros(len(cells)), cells[:, 1] - hole[3]])
@@ -567,7 +620,7 @@ def _footprint(box: dict[str, Any]) -> np.ndarray:
 
 def _clear_of_stances(scene: _Scene, box: dict[str, Any], p: GeneratorParameters) -> bool:
     footprint = _footprint(box)
-    inside_mat = np.all((footprint >= np.array(scene.rect[:2])) & (footprint <= np.array(scene.rect[2:])))
+    inside_mat = np.all(_on_mat(scene, footprint))
     ends = np.array([scene.start[:2], scene.goal[:2]])
     return bool(inside_mat and np.all(_polygon_distance(footprint[::-1] if _clockwise(footprint) else footprint,
                                                         ends) >= p.keepout_radius_m))
