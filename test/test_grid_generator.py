@@ -218,3 +218,10 @@ def test_cli_generate_writes_the_grid_files_and_show_draws_a_sheet(tmp_path, cap
     assert rebar_main(["grid", "show", str(out), "--out", str(tmp_path / "sheet")]) == 0
     assert (tmp_path / "sheet" / "sheet.png").stat().st_size > 10_000
     assert rebar_main(["grid", "generate", "--seed", "0", "--family", "nope", "--out", str(out)]) != 0
+
+
+def test_cli_show_of_one_grid_still_writes_its_top_view(tmp_path):
+    assert rebar_main(["grid", "show", "case1", "--out", str(tmp_path)]) == 0
+    assert (tmp_path / "case1_low_obstacles.png").is_file() and (tmp_path / "case1_low_obstacles.json").is_file()
+    assert rebar_main(["grid", "show", "case1", "case2", "--out", str(tmp_path / "two")]) == 0
+    assert (tmp_path / "two" / "sheet.png").is_file()
