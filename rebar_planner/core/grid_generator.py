@@ -39,7 +39,7 @@ FAMILIES: tuple[str, ...] = ("lattice", "rotated", "holes", "steps", "mixed_diam
                              "debris", "turn")
 FAMILY_ALIASES: dict[str, tuple[str, ...]] = {"obstacles": ("pillars", "barriers", "debris"), "all": FAMILIES}
 MIXED = "mixed"  # a random subset of the families per seed
-_STREAMS = {name: k for k, name in enumerate(("base", MIXED, *FAMILIES))}  # stable per-family random streams
+_STREAMS = {name: k for k, name in enumerate((MIXED, *FAMILIES))}  # stable per-family random streams
 
 
 class GridGenerationError(RuntimeError):
@@ -60,7 +60,7 @@ class GeneratorParameters:
     width_m: float = 1.5
     spacing_range_m: Range = (0.12, 0.25)
     length_range_m: Range = (1.5, 4.0)  # along the start heading
-    width_range_m: Range = (1.2, 2.0)
+    width_range_m: Range = (1.2, 2.0)  # a straight mat's; a turning one is a band (turn_band_half_width_m)
     min_bar_length_m: float = 0.1  # shorter bar pieces (clipped, cut by holes) are dropped
     band_sample_step_m: float = 0.01  # bars are clipped to a turning mat's band at this resolution
     # rotated: lattice against the walking direction, and the whole scene's yaw
@@ -257,10 +257,9 @@ def _draw_scene(seed: int, families: tuple[str, ...], p: GeneratorParameters, at
         turn, radius = sign * magnitude, _uniform(rng, p.turn_radius_range_m)
     scene = _layout(length, width, turn, radius, spacing, p)
     if "turn" in has:
-        first, last = scene.path_xy[1] - scene.path_xy[0], scene.path_xy[-1] - scene.path_xy[-2]
-        scene.band_xy = np.vstack([scene.path_xy[0] - p.start_inset_m * first / np.linalg.norm(first),
-                                   scene.path_xy,
-                                   scene.path_xy[-1] + p.goal_inset_m * last / max(np.linalg.norm(last), 1e-12)])
+        ahead = np.array([math.cos(turn), math.sin(turn)])  # the goal heading; the start heads along x
+        scene.band_xy = np.vstack([scene.path_xy[0] - [p.start_inset_m, 0.0], scene.path_xy,
+                                   scene.path_xy[-1] + p.goal_inset_m * ahead])
         scene.band_half_width_m = p.turn_band_half_width_m
     scene.info.update(spacing_m=list(spacing), length_m=scene.rect[2] - scene.rect[0],
                       width_m=scene.rect[3] - scene.rect[1], turn_rad=turn, turn_radius_m=radius)
@@ -269,7 +268,7 @@ def _draw_scene(seed: int, families: tuple[str, ...], p: GeneratorParameters, at
         rng = _rng_of("rotated")
         scene.lattice_angle_rad = _uniform(rng, p.lattice_angle_range_rad)
         world_yaw = _uniform(rng, p.world_yaw_range_rad)
-    scene.info.update(lattice_angle_rad=scene.lattice_angle_rad, world_yaw_rad=world_yaw)
+    scene.info["lattice_angle_rad"] = scene.lattice_angle_rad
     if "steps" in has:
         _draw_steps(_rng_of("steps"), scene, p)
     scene.info["levels_m"] = list(scene.levels_m)
