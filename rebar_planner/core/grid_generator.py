@@ -33,6 +33,16 @@ import numpy as np
 from scipy import ndimage
 
 from rebar_planner.core.grid import GRID_FILE_VERSION, RebarGrid, parse_grid
+from rebar_planner.core.planar_geometry import (
+    Rect,
+    box_footprint,
+    clip_line_to_rect,
+    polygon_distance,
+    polyline_distance,
+    polyline_point,
+    rect_distance,
+)
+from rebar_planner.core.stance_placement import BarArrays, StanceRules, place_stance
 from rebar_planner.core.torso import TorsoPathUnreachable, plan_torso_path
 
 FAMILIES: tuple[str, ...] = ("lattice", "rotated", "holes", "steps", "mixed_diameter", "pillars", "barriers",
@@ -104,13 +114,8 @@ class GeneratorParameters:
     side_margin_m: float = 0.45  # path centre line from the mat's sides
     keepout_radius_m: float = 0.35  # holes, missing bars and obstacles keep this far from start and goal (xy)
     path_fraction_range: Range = (0.25, 0.75)  # holes, pillars and barriers sit in this part of the path
-    # the robot (Go1 nominal stance, config/robot/go1.yaml) for stance placement and the corridor check
-    foot_offsets_xy_m: tuple[tuple[float, float], ...] = ((0.1881, 0.12675), (0.1881, -0.12675),
-                                                          (-0.1881, 0.12675), (-0.1881, -0.12675))
-    foot_radius_m: float = 0.02
-    stance_clearance_m: float = 0.01  # a stance foot's sphere from every other bar (mode graph: 5 mm)
-    max_stance_snap_m: float = 0.05  # a snapped foot from its nominal spot
-    stance_search_step_m: float = 0.01  # start/goal shifts tried, up to half the largest spacing
+    # the robot: its stance at the start and goal (shifted up to half the largest spacing), its body's width
+    stance: StanceRules = field(default_factory=StanceRules)
     body_half_width_m: float = 0.2  # holes and pillars dilated by this for the corridor check
     raster_resolution_m: float = 0.02
     # sampling
@@ -139,7 +144,7 @@ class _Segment:
 class _Scene:
     """Everything drawn for one grid, in the mat frame, before it is yawed into the world."""
 
-    rect: tuple[float, float, float, float]  # x0, y0, x1, y1 of the mat
+    rect: Rect  # x0, y0, x1, y1 of the mat
     path_xy: np.ndarray  # (n, 2) centre line from start to goal
     start: np.ndarray  # x, y, yaw
     goal: np.ndarray
@@ -148,7 +153,7 @@ class _Scene:
     section_x: list[float] = field(default_factory=list)  # inner section boundaries
     levels_m: list[float] = field(default_factory=lambda: [0.0])
     segments: list[_Segment] = field(default_factory=list)
-    holes: list[tuple[float, float, float, float]] = field(default_factory=list)
+    holes: list[Rect] = field(default_factory=list)
     obstacles: list[dict[str, Any]] = field(default_factory=list)  # center, size, yaw (mat frame)
     band_xy: np.ndarray | None = None  # a turning mat: its centre line, extended to the mat's ends
     band_half_width_m: float = math.inf
@@ -345,20 +350,6 @@ def _draw_steps(rng: np.random.Generator, scene: _Scene, p: GeneratorParameters)
     scene.levels_m = heights
 
 
-def _clip_to_rect(origin: np.ndarray, direction: np.ndarray, rect: tuple[float, float, float, float]
-                  ) -> tuple[float, float] | None:
-    """Parameter interval of the line ``origin + t direction`` inside ``rect`` (Liang-Barsky), or None."""
-    t0, t1 = -math.inf, math.inf
-    for k, (lo, hi) in enumerate(((rect[0], rect[2]), (rect[1], rect[3]))):
-        if abs(direction[k]) < 1e-12:
-            if not lo <= origin[k] <= hi:
-                return None
-            continue
-        a, b = (lo - origin[k]) / direction[k], (hi - origin[k]) / direction[k]
-        t0, t1 = max(t0, min(a, b)), min(t1, max(a, b))
-    return (t0, t1) if t1 > t0 else None
-
-
 def _build_bars(scene: _Scene, diameters: np.random.Generator | None, p: GeneratorParameters) -> None:
     """Two layers per section: bars along the lattice direction (bottom), bars across (on top of them)."""
     a = scene.lattice_angle_rad
@@ -377,7 +368,7 @@ def _build_bars(scene: _Scene, diameters: np.random.Generator | None, p: Generat
             offsets = corners @ normal
             for k in range(math.floor(offsets.min() / spacing), math.ceil(offsets.max() / spacing) + 1):
                 origin = k * spacing * normal
-                span = _clip_to_rect(origin, direction, rect)
+                span = clip_line_to_rect(origin, direction, rect)
                 if span is None or span[1] - span[0] < p.min_bar_length_m:
                     continue
                 d = p.diameter_m
@@ -401,17 +392,8 @@ def _on_mat(scene: _Scene, xy: np.ndarray) -> np.ndarray:
     x0, y0, x1, y1 = scene.rect
     inside = (xy[:, 0] >= x0) & (xy[:, 0] <= x1) & (xy[:, 1] >= y0) & (xy[:, 1] <= y1)
     if scene.band_xy is not None:
-        inside &= _polyline_distance(xy, scene.band_xy) <= scene.band_half_width_m
+        inside &= polyline_distance(xy, scene.band_xy) <= scene.band_half_width_m
     return inside
-
-
-def _polyline_distance(points_xy: np.ndarray, path_xy: np.ndarray) -> np.ndarray:
-    """Distance (n,) from points (n, 2) to a polyline (m, 2)."""
-    a, b = path_xy[:-1], path_xy[1:]
-    ab = b - a
-    t = np.clip(np.einsum("nij,ij->ni", points_xy[:, None, :] - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab),
-                                                                                 1e-18), 0.0, 1.0)
-    return np.linalg.norm(points_xy[:, None, :] - (a + t[..., None] * ab), axis=-1).min(axis=1)
 
 
 def _clip_to_band(segment: _Segment, scene: _Scene, p: GeneratorParameters) -> list[_Segment]:
@@ -453,8 +435,7 @@ def _draw_holes(rng: np.random.Generator, scene: _Scene, p: GeneratorParameters)
             point, tangent = _path_point(scene, _uniform(rng, p.path_fraction_range))
             cx, cy = point + _uniform(rng, p.hole_offset_range_m) * np.array([-tangent[1], tangent[0]])
             hole = (cx - 0.5 * w, cy - 0.5 * h, cx + 0.5 * w, cy + 0.5 * h)
-            if _rect_distance(hole, scene.start[:2]) < p.keepout_radius_m or \
-                    _rect_distance(hole, scene.goal[:2]) < p.keepout_radius_m:
+            if rect_distance(hole, np.array([scene.start[:2], scene.goal[:2]])).min() < p.keepout_radius_m:
                 continue
             if _connected(scene, [*scene.holes, hole], [], p):
                 scene.holes.append(hole)
@@ -474,10 +455,10 @@ def _draw_holes(rng: np.random.Generator, scene: _Scene, p: GeneratorParameters)
     scene.info["missing_bars"] = len(drop)
 
 
-def _cut(segment: _Segment, hole: tuple[float, float, float, float], min_length_m: float) -> list[_Segment]:
+def _cut(segment: _Segment, hole: Rect, min_length_m: float) -> list[_Segment]:
     """The pieces of ``segment`` outside the rectangle ``hole`` (each at least ``min_length_m``)."""
     direction = segment.end - segment.start
-    span = _clip_to_rect(segment.start[:2], direction[:2], hole)
+    span = clip_line_to_rect(segment.start[:2], direction[:2], hole)
     if span is None or span[1] <= 0.0 or span[0] >= 1.0:
         return [segment]
     pieces = []
@@ -486,12 +467,6 @@ def _cut(segment: _Segment, hole: tuple[float, float, float, float], min_length_
             pieces.append(_Segment(segment.start + a * direction, segment.start + b * direction, segment.diameter_m,
                                    segment.layer, segment.section))
     return pieces
-
-
-def _rect_distance(rect: tuple[float, float, float, float], xy: np.ndarray) -> float:
-    dx = max(rect[0] - xy[0], 0.0, xy[0] - rect[2])
-    dy = max(rect[1] - xy[1], 0.0, xy[1] - rect[3])
-    return math.hypot(dx, dy)
 
 
 def _connected(scene: _Scene, holes: list, pillars: list[np.ndarray], p: GeneratorParameters) -> bool:
@@ -504,11 +479,9 @@ def _connected(scene: _Scene, holes: list, pillars: list[np.ndarray], p: Generat
     cells = np.column_stack([gx.ravel(), gy.ravel()])
     blocked = ~_on_mat(scene, cells)
     for hole in holes:
-        dx = np.maximum.reduce([hole[0] - cells[:, 0], np.zeros(len(cells)), cells[:, 0] - hole[2]])
-        dy = np.maximum.reduce([hole[1] - cells[:, 1], np.zeros(len(cells)), cells[:, 1] - hole[3]])
-        blocked |= np.hypot(dx, dy) < p.body_half_width_m
+        blocked |= rect_distance(hole, cells) < p.body_half_width_m
     for polygon in pillars:
-        blocked |= _polygon_distance(polygon, cells) < p.body_half_width_m
+        blocked |= polygon_distance(polygon, cells) < p.body_half_width_m
     free = ~blocked.reshape(gx.shape)
     labels, _ = ndimage.label(free)
     ends = [np.rint((np.asarray(q[:2]) - [x0, y0]) / r).astype(int) for q in (scene.start, scene.goal)]
@@ -516,82 +489,19 @@ def _connected(scene: _Scene, holes: list, pillars: list[np.ndarray], p: Generat
     return bool(a and a == b)
 
 
-def _polygon_distance(polygon: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """Distance (n,) from points (n, 2) to a convex counter-clockwise polygon (k, 2); 0 inside."""
-    best = np.full(len(points), np.inf)
-    inside = np.ones(len(points), dtype=bool)
-    for a, b in zip(polygon, np.roll(polygon, -1, axis=0), strict=True):
-        ab = b - a
-        rel = points - a
-        inside &= (ab[0] * rel[:, 1] - ab[1] * rel[:, 0]) >= 0.0
-        t = np.clip(rel @ ab / (ab @ ab), 0.0, 1.0)
-        best = np.minimum(best, np.linalg.norm(rel - t[:, None] * ab, axis=1))
-    return np.where(inside, 0.0, best)
-
-
 # ----------------------------------------------------------------------------- start and goal stances
-
-
-def _segments_arrays(scene: _Scene) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    starts = np.array([s.start for s in scene.segments])
-    ends = np.array([s.end for s in scene.segments])
-    return starts, ends, np.array([s.diameter_m for s in scene.segments])
-
-
-def stance_feet_xy(pose: np.ndarray, offsets_xy: np.ndarray) -> np.ndarray:
-    """Nominal foot positions (..., 4, 2) of torso poses (..., 3) = x, y, yaw."""
-    pose = np.asarray(pose, dtype=float)
-    c, s = np.cos(pose[..., 2])[..., None], np.sin(pose[..., 2])[..., None]
-    x = pose[..., 0:1] + c * offsets_xy[:, 0] - s * offsets_xy[:, 1]
-    y = pose[..., 1:2] + s * offsets_xy[:, 0] + c * offsets_xy[:, 1]
-    return np.stack([x, y], axis=-1)
-
-
-def _snap(feet_xy: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Nearest bar (in xy, as the mode graph snaps), its axis point and the xy distance, per foot (..., 4, 2)."""
-    d = (ends - starts)[:, :2]
-    rel = feet_xy[..., None, :] - starts[:, :2]
-    chi = np.clip(np.einsum("...bk,bk->...b", rel, d) / np.einsum("bk,bk->b", d, d), 0.0, 1.0)
-    distance = np.linalg.norm(rel - chi[..., None] * d, axis=-1)
-    nearest = np.argmin(distance, axis=-1)
-    chi_n = np.take_along_axis(chi, nearest[..., None], axis=-1)[..., 0]
-    points = starts[nearest] + chi_n[..., None] * (ends - starts)[nearest]
-    return nearest, points, np.take_along_axis(distance, nearest[..., None], axis=-1)[..., 0]
-
-
-def _stance_clearance(points: np.ndarray, bars: np.ndarray, starts: np.ndarray, ends: np.ndarray,
-                      diameters: np.ndarray, p: GeneratorParameters) -> np.ndarray:
-    """Gap (4,) between each foot sphere resting on its bar-axis point and the nearest other bar, m."""
-    centres = points + np.array([0.0, 0.0, 0.5 * p.diameter_m + p.foot_radius_m])
-    d = ends - starts
-    rel = centres[:, None, :] - starts[None]
-    chi = np.clip(np.einsum("fbk,bk->fb", rel, d) / np.einsum("bk,bk->b", d, d), 0.0, 1.0)
-    gap = np.linalg.norm(rel - chi[..., None] * d, axis=-1) - 0.5 * diameters - p.foot_radius_m
-    gap[np.arange(len(points)), bars] = np.inf
-    return gap.min(axis=1)
 
 
 def _stance_pose(scene: _Scene, pose: np.ndarray, p: GeneratorParameters) -> np.ndarray:
     """``pose`` shifted (within half the largest spacing) so its snapped stance is near nominal and clear."""
-    starts, ends, diameters = _segments_arrays(scene)
-    offsets = np.array(p.foot_offsets_xy_m)
-    reach = 0.5 * max(scene.spacing_m)
-    steps = np.arange(-reach, reach + 1e-9, p.stance_search_step_m)
-    du, dv = np.meshgrid(steps, steps, indexing="ij")
-    du, dv = du.ravel(), dv.ravel()
-    c, s = math.cos(pose[2]), math.sin(pose[2])
-    candidates = np.column_stack([pose[0] + c * du - s * dv, pose[1] + s * du + c * dv, np.full(len(du), pose[2])])
-    _, _, snap = _snap(stance_feet_xy(candidates, offsets), starts, ends)
-    order = np.lexsort((np.hypot(du, dv), np.round(snap.max(axis=1), 3)))
-    for k in order:
-        if snap[k].max() > p.max_stance_snap_m:
-            break
-        bars, points, _ = _snap(stance_feet_xy(candidates[k], offsets), starts, ends)
-        if np.all(_stance_clearance(points, bars, starts, ends, diameters, p) >= p.stance_clearance_m) and \
-                np.ptp(points[:, 2]) < p.step_height_range_m[0]:
-            return candidates[k]
-    raise GridGenerationError(f"no stance near ({pose[0]:.2f}, {pose[1]:.2f}) puts every foot within "
-                              f"{p.max_stance_snap_m} m of its spot and clear of the other bars")
+    bars = BarArrays(np.array([s.start for s in scene.segments]), np.array([s.end for s in scene.segments]),
+                     np.array([s.diameter_m for s in scene.segments]))
+    placed = place_stance(pose, bars, p.stance, 0.5 * max(scene.spacing_m),
+                          lift_m=0.5 * p.diameter_m + p.stance.foot_radius_m)
+    if placed is None:
+        raise GridGenerationError(f"no stance near ({pose[0]:.2f}, {pose[1]:.2f}) puts every foot within "
+                                  f"{p.stance.max_snap_m} m of its spot and clear of the other bars")
+    return placed
 
 
 # ----------------------------------------------------------------------------- obstacles
@@ -611,35 +521,19 @@ def _box(scene: _Scene, kind: str, xy: np.ndarray, size: tuple[float, float, flo
 
 
 def _footprint(box: dict[str, Any]) -> np.ndarray:
-    hx, hy = 0.5 * box["size"][0], 0.5 * box["size"][1]
-    c, s = math.cos(box["yaw"]), math.sin(box["yaw"])
-    local = np.array([[hx, hy], [-hx, hy], [-hx, -hy], [hx, -hy]])
-    return local @ np.array([[c, s], [-s, c]]) + box["center"][:2]
+    return box_footprint(box["center"][:2], box["size"][:2], box["yaw"])
 
 
 def _clear_of_stances(scene: _Scene, box: dict[str, Any], p: GeneratorParameters) -> bool:
     footprint = _footprint(box)
     inside_mat = np.all(_on_mat(scene, footprint))
     ends = np.array([scene.start[:2], scene.goal[:2]])
-    return bool(inside_mat and np.all(_polygon_distance(footprint[::-1] if _clockwise(footprint) else footprint,
-                                                        ends) >= p.keepout_radius_m))
-
-
-def _clockwise(polygon: np.ndarray) -> bool:
-    x, y = polygon[:, 0], polygon[:, 1]
-    return float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))) < 0.0
+    return bool(inside_mat and np.all(polygon_distance(footprint, ends) >= p.keepout_radius_m))
 
 
 def _path_point(scene: _Scene, fraction: float) -> tuple[np.ndarray, np.ndarray]:
     """Point and unit tangent of the centre line at ``fraction`` of its length."""
-    pts = scene.path_xy
-    seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
-    along = np.concatenate([[0.0], np.cumsum(seg)])
-    target = fraction * along[-1]
-    i = min(int(np.searchsorted(along, target, side="right")) - 1, len(seg) - 1)
-    t = (target - along[i]) / max(seg[i], 1e-12)
-    tangent = (pts[i + 1] - pts[i]) / max(seg[i], 1e-12)
-    return pts[i] + t * (pts[i + 1] - pts[i]), tangent
+    return polyline_point(scene.path_xy, fraction)
 
 
 def _place(scene: _Scene, make, p: GeneratorParameters, kind: str, pillars_too: bool = False) -> None:
