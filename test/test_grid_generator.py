@@ -18,7 +18,16 @@ from rebar_planner.core.grid_generator import (
 )
 from rebar_planner.core.grid_generator import generation_info as _generation_info
 from rebar_planner.core.mode_graph import ModeGraph, wrap_angle
+from rebar_planner.core.planar_geometry import clip_line_to_rect, polygon_distance, polyline_point
 from rebar_planner.core.search import load_search_parameters, search_lead
+from rebar_planner.core.stance_placement import (
+    BarArrays,
+    StanceRules,
+    foot_bar_clearance,
+    place_stance,
+    snap_to_bars,
+    stance_feet_xy,
+)
 
 P = GeneratorParameters()
 SEEDS = range(12)
@@ -225,3 +234,30 @@ def test_cli_show_of_one_grid_still_writes_its_top_view(tmp_path):
     assert (tmp_path / "case1_low_obstacles.png").is_file() and (tmp_path / "case1_low_obstacles.json").is_file()
     assert rebar_main(["grid", "show", "case1", "case2", "--out", str(tmp_path / "two")]) == 0
     assert (tmp_path / "two" / "sheet.png").is_file()
+
+
+def test_planar_geometry_helpers():
+    square_cw = np.array([[0.0, 0.0], [0.0, 1.0], [1.0, 1.0], [1.0, 0.0]])
+    d = polygon_distance(square_cw, np.array([[0.5, 0.5], [2.0, 0.5], [2.0, 2.0]]))
+    np.testing.assert_allclose(d, [0.0, 1.0, math.sqrt(2.0)])
+    assert clip_line_to_rect(np.array([-1.0, 0.5]), np.array([1.0, 0.0]), (0.0, 0.0, 2.0, 1.0)) == (1.0, 3.0)
+    assert clip_line_to_rect(np.array([-1.0, 1.5]), np.array([1.0, 0.0]), (0.0, 0.0, 2.0, 1.0)) is None
+    point, tangent = polyline_point(np.array([[0.0, 0.0], [0.0, 0.0], [1.0, 0.0], [1.0, 1.0]]), 0.75)
+    np.testing.assert_allclose(point, [1.0, 0.5])
+    np.testing.assert_allclose(tangent, [0.0, 1.0])
+
+
+def test_place_stance_shifts_off_a_crossing_and_gives_up_far_from_bars():
+    rules = StanceRules()
+    lift = 0.5 * P.diameter_m + rules.foot_radius_m
+    grid = generate_grid(0, [])
+    bars = BarArrays(np.array([b.start for b in grid.bars]), np.array([b.end for b in grid.bars]),
+                     np.array([b.diameter_m for b in grid.bars]))
+    on_crossing = np.array([0.432, 0.773, 0.0])  # FL at (0.62, 0.9): on a bottom bar 2 cm from a crossing
+    assert place_stance(on_crossing, bars, rules, 0.0, lift) is None
+    pose = place_stance(on_crossing, bars, rules, 0.075, lift)
+    assert pose is not None and np.linalg.norm(pose[:2] - on_crossing[:2]) > 0.0
+    on_bar, points, snap = snap_to_bars(stance_feet_xy(pose, np.array(rules.foot_offsets_xy_m)), bars)
+    assert snap.max() <= rules.max_snap_m
+    assert np.all(foot_bar_clearance(points, on_bar, bars, lift, rules.foot_radius_m) >= rules.bar_clearance_m)
+    assert place_stance(np.array([5.0, 5.0, 0.0]), bars, rules, 0.075, lift) is None
