@@ -5,8 +5,8 @@ mode graph and one A* search (config/params/search.yaml) from the grid's start t
 torso path and, with ``--torso``, with it too. Counts the grids with a lead, and why the others have none
 (no lead at all, search budget); times the searches (median, p99). Two checks of what a lead is worth (the
 mode graph's goal test is the CoM position only, and it has no torso collision): whether the lead's last
-mode faces the goal yaw (within ``HEADING_OK_RAD``), and whether its nominal CoMs stay outside every tall
-obstacle's footprint. Prints a table, then one JSON line.
+four-foot stance faces the goal yaw (rear-to-front feet, within ``HEADING_OK_RAD``), and whether its nominal
+CoMs stay outside every tall obstacle's footprint. Prints a table, then one JSON line.
 
     .venv/bin/python bench/generated_leads.py [--quick] [--seeds N] [--family mixed] [--torso]
 """
@@ -27,12 +27,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from rebar_planner.core.grid_generator import generate_grid
 from rebar_planner.core.mode_graph import ModeGraph, wrap_angle
+from rebar_planner.core.modes import stance_yaw
 from rebar_planner.core.reachability import load_or_fit_reachability
 from rebar_planner.core.robot import RobotModel
 from rebar_planner.core.search import GoalUnreachable, SearchBudgetExceeded, load_search_parameters, search_lead
 from rebar_planner.core.torso import plan_torso_path
 
-HEADING_OK_RAD = 0.35  # the mode graph's heading window
+HEADING_OK_RAD = math.pi / 4.0  # a lead that turned with the grid ends this close to the goal yaw
 TALL_OBSTACLE_M = 0.15  # the grid_map node's tall-obstacle height: these block the torso
 
 
@@ -49,6 +50,17 @@ def tall_obstacle_clearance(grid, xy) -> float:
     return best
 
 
+def final_stance_yaw(graph: ModeGraph, path: list) -> float:
+    """Yaw (rad) of the lead's last four-foot stance: the last mode's stance feet and, for its swing leg,
+    where that foot stood in the mode before."""
+    last = graph.data(path[-1]).points.copy()
+    swing = path[-1].swing
+    last[swing] = graph.data(path[-2]).points[swing] if len(path) > 1 else np.nan
+    if not np.all(np.isfinite(last)):
+        return graph.data(path[-1]).yaw
+    return stance_yaw(last)
+
+
 def search_once(grid, robot, reach, params, torso_path) -> dict:
     """One fresh graph and search: outcome, time (s), expanded modes, lead length."""
     graph = ModeGraph.for_robot(grid, robot, reach, params.mode_graph)
@@ -60,7 +72,7 @@ def search_once(grid, robot, reach, params, torso_path) -> dict:
     except GoalUnreachable as exc:
         return {"outcome": "no_lead", "time_s": time.perf_counter() - t0, "message": str(exc)}
     stats = result.statistics
-    yaw_error = abs(float(wrap_angle(graph.data(result.path[-1]).yaw - grid.goal.yaw)))
+    yaw_error = abs(float(wrap_angle(final_stance_yaw(graph, result.path) - grid.goal.yaw)))
     clearance = min(tall_obstacle_clearance(grid, graph.com(node)[:2]) for node in result.path)
     return {"outcome": "lead", "time_s": stats.time_s, "expanded": stats.expanded_nodes,
             "lead_length": stats.lead_length, "goal_yaw_error_rad": yaw_error,
