@@ -10,7 +10,7 @@ from rebar_planner.commands import CommandError
 
 
 def register(subparsers) -> None:
-    parser = subparsers.add_parser("grid", help="validate or draw a grid file")
+    parser = subparsers.add_parser("grid", help="validate, draw or generate grid files")
     actions = parser.add_subparsers(dest="grid_command", required=True, metavar="ACTION")
     check = actions.add_parser("check", help="validate a grid file and print a summary")
     check.add_argument("file", help="grid YAML file or scenario name (case1, case2, case3)")
