@@ -27,18 +27,19 @@ from rebar_msgs_py.msg import JointCommand
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from rebar_planner.core.control.controller import ControllerParameters
+from rebar_planner.core.control.controller import CONTROLLER_NODE_PARAMETERS, ControllerParameters
 from rebar_planner.core.control.reference import CrawlParameters, stand_reference_from_state
 from rebar_planner.core.robot import RobotModel
-from rebar_planner.core.sim.parameters import SimParameters, dataclass_from_ros_yaml
+from rebar_planner.core.params_file import load_parameters
+from rebar_planner.core.sim.parameters import SimParameters
 from rebar_planner.harness import Harness
 from rebar_planner.nodes.conversions import trajectory_to_msg
 from rebar_planner.nodes.qos import RELIABLE, SENSOR
 
 REPO = Path(__file__).resolve().parents[1]
 PARAMS = REPO / "config" / "params"
-CONTROLLER = dataclass_from_ros_yaml(ControllerParameters, PARAMS / "controller.yaml")
-SIM = dataclass_from_ros_yaml(SimParameters, PARAMS / "sim.yaml")
+CONTROLLER = load_parameters(ControllerParameters, PARAMS / "controller.yaml", ignore=CONTROLLER_NODE_PARAMETERS)
+SIM = SimParameters.from_yaml(PARAMS / "sim.yaml")
 DDS_SLACK_S = 2.0  # wall: a timer period, the result's way over DDS, a loaded 2-core machine
 REAL_TIME_FACTOR = 0.05  # the real-time sim slowed down so that the controller keeps up on a shared machine
 
