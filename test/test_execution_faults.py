@@ -29,8 +29,8 @@ from std_srvs.srv import Trigger
 
 from rebar_planner.core.control.controller import CONTROLLER_NODE_PARAMETERS, ControllerParameters
 from rebar_planner.core.control.reference import CrawlParameters, stand_reference_from_state
-from rebar_planner.core.robot import RobotModel
 from rebar_planner.core.params_file import load_parameters
+from rebar_planner.core.robot import RobotModel
 from rebar_planner.core.sim.parameters import SimParameters
 from rebar_planner.harness import Harness
 from rebar_planner.nodes.conversions import trajectory_to_msg
