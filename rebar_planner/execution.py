@@ -438,11 +438,6 @@ def execute_trajectory(harness: Harness, trajectory: WholeBodyTrajectory, grid: 
             wait_sim_time(harness, log, p.reset_settle_s + p.stand_settle_s, p.wall_timeout_s(p.stand_settle_s),
                            "standing up")
         hold_s = goal_trajectory.duration_s - measured_trajectory.duration_s
-
-        try:
-            harness.spin_until(client.server_is_ready, p.service_timeout_wall_s, f"the {EXECUTE_ACTION} action")
-        except HarnessError as exc:
-            raise ExecutionError(str(exc)) from None
         latest_at: list[tuple[float, float]] = []  # (time_from_start, newest sim stamp seen) per feedback
 
         def feedback(message) -> None:
@@ -452,10 +447,24 @@ def execute_trajectory(harness: Harness, trajectory: WholeBodyTrajectory, grid: 
             if on_feedback is not None:
                 on_feedback(float(f.time_from_start), float(f.base_position_error))
 
-        sent_at_s = log.latest_s
-        goal = ExecuteTrajectory.Goal(trajectory=trajectory_to_msg(goal_trajectory, grid.frame_id))
-        sent = client.send_goal_async(goal, feedback_callback=feedback)
-        harness.spin_until(sent.done, p.service_timeout_wall_s, "the controller to answer the trajectory goal")
+        # Lockstep: pause the sim (sensors muted: no state, no command, no step) until the controller has the goal.
+        # Otherwise the idle controller's damping-only commands step it on while this process gets the goal out,
+        # and on a loaded machine the robot sagged 14 cm in those 0.8 s (FELL at the goal's first tick).
+        paused = p.lockstep and not from_current_state
+        if paused:
+            _mute_sensors(harness, True, p.service_timeout_wall_s)
+        try:
+            try:
+                harness.spin_until(client.server_is_ready, p.service_timeout_wall_s, f"the {EXECUTE_ACTION} action")
+            except HarnessError as exc:
+                raise ExecutionError(str(exc)) from None
+            sent_at_s = log.latest_s
+            goal = ExecuteTrajectory.Goal(trajectory=trajectory_to_msg(goal_trajectory, grid.frame_id))
+            sent = client.send_goal_async(goal, feedback_callback=feedback)
+            harness.spin_until(sent.done, p.service_timeout_wall_s, "the controller to answer the trajectory goal")
+        finally:
+            if paused:
+                _mute_sensors(harness, False, p.service_timeout_wall_s)
         handle = sent.result()
         if not handle.accepted:
             result.message, result.code = "the controller rejected the trajectory (see its log)", StopCode.REJECTED
