@@ -4,13 +4,12 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import os
 import sys
 
-if not os.environ.get("DISPLAY"):  # MuJoCo's offscreen rendering (rebar bag render, demo's video) needs EGL then
-    os.environ.setdefault("MUJOCO_GL", "egl")
-
 from rebar_planner.commands import CommandError
+from rebar_planner.offscreen_gl import choose_offscreen_gl
+
+choose_offscreen_gl()  # before build_parser imports the commands (and mujoco): rebar bag render, the demo's video
 
 # Modules under rebar_planner/commands/, each with register(subparsers).
 COMMAND_MODULES: tuple[str, ...] = ("grid", "experience", "bag", "reachability", "accumulate", "plan", "check_plan",

@@ -7,11 +7,12 @@ from pathlib import Path
 
 import pytest
 
+from rebar_planner.offscreen_gl import choose_offscreen_gl
+
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.pop("ROS_STATIC_PEERS", None)
 os.environ["FASTDDS_BUILTIN_TRANSPORTS"] = "UDPv4"  # no shared memory: see rebar_planner/harness.py
-if not os.environ.get("DISPLAY"):
-    os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen rendering (test_video.py), chosen before mujoco loads
+choose_offscreen_gl()  # test_video.py renders offscreen: chosen before any test module imports mujoco
 
 REPO = Path(__file__).resolve().parents[1]
 GRIDS = REPO / "config" / "grids"

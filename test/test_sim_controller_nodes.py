@@ -12,7 +12,6 @@ import pytest
 pytest.importorskip("rebar_msgs_py.action")
 
 from action_msgs.msg import GoalStatus
-from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 from rclpy.action import ActionClient
 from rebar_msgs_py.action import ExecuteTrajectory
@@ -27,6 +26,7 @@ from rebar_planner.core.robot import RobotModel
 from rebar_planner.execution import reset_sim
 from rebar_planner.nodes.conversions import trajectory_to_msg
 from rebar_planner.nodes.qos import RELIABLE, SENSOR
+from test.support.diagnostics import DiagnosticsWatch
 
 REPO = Path(__file__).resolve().parents[1]
 DOMAINS = range(130, 140)  # this suite's ROS_DOMAIN_IDs
@@ -122,9 +122,7 @@ def test_lockstep_stand_execute_and_stop(nodes):
     odom = Latest(h, Odometry, "/odom", SENSOR)
     joints = Latest(h, JointState, "/joint_states", SENSOR)
     commands = Latest(h, JointCommand, "/joint_command", RELIABLE, keep_all=True)
-    diagnostics: dict[str, dict[str, str]] = {}  # status name -> its values, the newest of each
-    h.node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: diagnostics.update(
-        {s.name: {kv.key: kv.value for kv in s.values} for s in m.status}), 10)
+    diagnostics = DiagnosticsWatch(h).values  # status name -> its values, the newest of each
     robot = RobotModel.from_yaml()
     nominal = robot.nominal_base_height_m - robot.config.foot_radius_m  # base above the foot centres, m
     q = _sag_and_freeze(h, odom, joints)  # the reset waits for the sim's world (built from the latched grid)

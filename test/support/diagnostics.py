@@ -10,15 +10,12 @@ class DiagnosticsWatch:
         from diagnostic_msgs.msg import DiagnosticArray
 
         self.values: dict[str, dict[str, str]] = {}
-        self.levels: dict[str, int] = {}
         self._harness = harness
         self._subscription = harness.node.create_subscription(DiagnosticArray, topic, self._on_message, 10)
 
     def _on_message(self, msg) -> None:
         for status in msg.status:
             self.values[status.name] = {kv.key: kv.value for kv in status.values}
-            self.levels[status.name] = int.from_bytes(status.level, "little") if isinstance(
-                status.level, bytes) else int(status.level)
 
     def wait_for(self, name: str, predicate=lambda values: True, timeout_s: float = 10.0) -> dict[str, str]:
         """Spin until status ``name`` arrives with values that satisfy ``predicate``; returns them."""
